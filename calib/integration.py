@@ -13,15 +13,26 @@ With the soft stance weight ``w``:
 When every ``w`` is 0 or 1 this is the runtime's removal exactly: within a moving period
 ``[s, e)``, ``c = j + 1``, ``L = e - s`` and ``E = u[e-1] - vref[e]``; a final period
 that no stance closes keeps ``E = 0`` (left uncorrected, as the runtime does).
+
+:func:`integrate` is the stage as the runtime has it. :func:`strapdown` runs the AHRS,
+the removal of gravity and the forward recurrences of ``u`` and ``c`` in one scan (what
+the twin evaluates: it never stores the orientation), and :func:`remove_drift` finishes.
 """
 
 from __future__ import annotations
 
+import jax
+from jax.custom_derivatives import SymbolicZero
+
 from pipeline.constants import GRAVITY_M_S2
 
 from ._jax import jnp, linear_recurrence
+from .orientation import mahony_update
 
-__all__ = ["rotate", "earth_acceleration", "pivot_velocity", "integrate"]
+__all__ = ["rotate", "earth_acceleration", "pivot_velocity", "integrate", "strapdown",
+           "remove_drift", "position"]
+
+_G = jnp.array([0.0, 0.0, GRAVITY_M_S2])
 
 
 def rotate(q, v):
@@ -33,8 +44,7 @@ def rotate(q, v):
 
 
 def earth_acceleration(q, acc):
-    a = rotate(q, acc)
-    return a.at[:, 2].add(-GRAVITY_M_S2)
+    return rotate(q, acc) - _G
 
 
 def pivot_velocity(q, gyr, r_sensor_m):
@@ -47,14 +57,18 @@ def integrate(acc_earth, weight, fs_hz, valid, *, scale=1.0, stance_velocity=Non
     ``valid`` masks padding: past the last valid sample the drift scan starts open.
     """
     dt = 1.0 / fs_hz
-    n_buf = acc_earth.shape[0]
     vref = jnp.zeros_like(acc_earth) if stance_velocity is None else stance_velocity
     w = weight[:, None]
     a_in = acc_earth.at[0].set(0.0)  # the runtime starts integrating at t = 1
     # u (3 components) and c share the recurrence coefficient: one scan for both
     uc = linear_recurrence(1.0 - weight, jnp.concatenate(
         [(1.0 - w) * a_in * dt + w * vref, (1.0 - weight)[:, None]], axis=1))
-    u, c = uc[:, :3], uc[:, 3]
+    v = remove_drift(uc[:, :3], uc[:, 3], weight, vref, valid)
+    return v, position(v, dt, scale)
+
+
+def remove_drift(u, c, weight, vref, valid):
+    """The soft drift removal: velocity ``v`` from ``u`` and ``c`` (module docstring)."""
     # w_{t+1}, with "no stance" past the end of the valid samples
     w_next = jnp.concatenate([weight[1:], jnp.zeros(1)])
     valid_next = jnp.concatenate([valid[1:], jnp.zeros(1, dtype=bool)])
@@ -67,7 +81,78 @@ def integrate(acc_earth, weight, fs_hz, valid, *, scale=1.0, stance_velocity=Non
     el = linear_recurrence(beta, jnp.concatenate([e_in, l_in[:, None]], axis=1), reverse=True)
     err, length = el[:, :3], el[:, 3]
     frac = (1.0 - weight) * c / jnp.maximum(length, 1e-12)
-    v = u - frac[:, None] * err
-    p = scale * dt * (jnp.cumsum(v, axis=0) - v[:1])
-    del n_buf
-    return v, p
+    return u - frac[:, None] * err
+
+
+def position(v, dt, scale=1.0):
+    """Rectangle rule from ``p[0] = 0``, times the scale, as the runtime."""
+    return scale * dt * (jnp.cumsum(v, axis=0) - v[:1])
+
+
+def _strapdown_step(carry, inp, dt, kp_stance, kp_motion, pivot_r):
+    q, u, c = carry
+    g, a, w, integrating = inp
+    q = mahony_update(q, g, a, w * kp_stance + (1.0 - w) * kp_motion, dt)
+    a_e = earth_acceleration(q, a) * integrating
+    vref = pivot_velocity(q, g, pivot_r) if pivot_r is not None else jnp.zeros(3)
+    u = (1.0 - w) * (u + a_e * dt) + w * vref
+    c = (1.0 - w) * (c + 1.0)
+    return (q, u, c), (u, c, vref)
+
+
+def _strapdown_scan(q0, gyr, acc, weight, dt, kp_stance, kp_motion, pivot_r):
+    integrating = jnp.ones_like(weight).at[0].set(0.0)  # the runtime starts at t = 1
+    carry = (q0, jnp.zeros(3), jnp.zeros((), weight.dtype))
+    _, out = jax.lax.scan(
+        lambda cr, x: _strapdown_step(cr, x, dt, kp_stance, kp_motion, pivot_r), carry,
+        (gyr, acc, weight, integrating), unroll=8)
+    return out
+
+
+@jax.custom_jvp
+def _strapdown(q0, gyr, acc, weight, dt, kp_stance, kp_motion, pivot_r):
+    return _strapdown_scan(q0, gyr, acc, weight, dt, kp_stance, kp_motion, pivot_r)
+
+
+def _strapdown_jvp(primals, tangents):
+    # One scan carries the state and its tangent. The sensor data, the gains and the
+    # pivot vector are constants of the fit; a tangent on them is refused, not dropped.
+    q0, gyr, acc, weight, dt, kp_stance, kp_motion, pivot_r = primals
+    dq0, *rest = tangents
+    for name, t in zip(("gyr", "acc", "kp_stance", "kp_motion", "pivot_r"),
+                       rest[:2] + rest[4:], strict=True):
+        if not (t is None or isinstance(t, SymbolicZero)):
+            raise NotImplementedError(f"strapdown: no derivative with respect to {name}")
+    dw, ddt = rest[2], rest[3]
+    dq0 = jnp.zeros_like(q0) if isinstance(dq0, SymbolicZero) else dq0
+    dw = jnp.zeros_like(weight) if isinstance(dw, SymbolicZero) else dw
+    ddt = jnp.zeros_like(dt) if isinstance(ddt, SymbolicZero) else ddt
+    integrating = jnp.ones_like(weight).at[0].set(0.0)
+
+    def step(carry, inp):
+        state, dstate = carry
+        g, a, w, dwt, on = inp
+        (state, out), (dstate, dout) = jax.jvp(
+            lambda s_, w_, dt_: _strapdown_step(s_, (g, a, w_, on), dt_, kp_stance, kp_motion,
+                                                pivot_r),
+            (state, w, dt), (dstate, dwt, ddt))
+        return (state, dstate), (out, dout)
+
+    zero = (jnp.zeros(3), jnp.zeros((), weight.dtype))
+    carry = ((q0,) + zero, (dq0,) + zero)
+    _, (out, dout) = jax.lax.scan(step, carry, (gyr, acc, weight, dw, integrating), unroll=8)
+    return out, dout
+
+
+_strapdown.defjvp(_strapdown_jvp, symbolic_zeros=True)
+
+
+def strapdown(q0, gyr, acc, weight, fs_hz, *, kp_stance, kp_motion, pivot_r=None):
+    """The AHRS from ``q0`` (``gyr`` bias-corrected) and the forward velocity recurrence
+    in one scan; returns ``(u, c, vref)`` for :func:`remove_drift`.
+
+    Equal to :func:`calib.orientation.mahony`, :func:`earth_acceleration`,
+    :func:`pivot_velocity` and the first recurrence of :func:`integrate` run one after
+    another (tested), without storing the orientation and its tangents.
+    """
+    return _strapdown(q0, gyr, acc, weight, 1.0 / fs_hz, kp_stance, kp_motion, pivot_r)

@@ -92,6 +92,9 @@ class LegData(NamedTuple):
     stride_mask: np.ndarray  # (K-1,) bool: stride k from contact k to k+1 exists
     stride_trusted: np.ndarray  # (K-1,) bool: the runtime did not flag it
     pivot_r: np.ndarray  # (3,) ankle-to-sensor vector of the pivot-aware update (sensor frame)
+    q_init: np.ndarray  # (4,) the AHRS's converged start at fs_build (the runtime's own loop)
+    dq_init_dfs: np.ndarray  # (4,) its derivative with respect to the rate, per Hz
+    fs_build: np.ndarray  # scalar: the rate the structure was built at
 
 
 def build_leg(
@@ -138,6 +141,7 @@ def build_leg(
     from pipeline.process import pivot_vector
 
     pivot_r = pivot_vector(params, acc_m_s2, (s, e))
+    q_init, dq_init = _initial_quaternion(acc_m_s2[s:e].mean(axis=0), fs_hz, params)
     init = np.zeros(N)
     init[s:e] = 1.0
     ic = res.contacts
@@ -152,7 +156,29 @@ def build_leg(
     trusted = np.zeros(max(K - 1, 0), dtype=bool)
     trusted[: res.strides.n] = res.strides.trusted
     return LegData(acc, gyr, mag_ext, ext_hp, ext_lp, np.asarray(n), np.arange(N) < n, init,
-                   contacts, cmask, smask, trusted, pivot_r)
+                   contacts, cmask, smask, trusted, pivot_r, q_init, dq_init,
+                   np.asarray(float(fs_hz)))
+
+
+def _initial_quaternion(init_acc: np.ndarray, fs_hz: float, params: LegParams):
+    """The AHRS's start at ``fs_hz`` and its derivative with respect to the rate.
+
+    The start is the fixed point of 2000 updates on the first rest's mean acceleration;
+    it depends on the rate only through the residual of that convergence. Measured with
+    the runtime's loop: a 1 % change of rate moves it by 1.6e-6 rad at a 0.05 rad tilt
+    and 3.5e-5 rad at 1 rad. A first-order expansion about the build rate (derivative by
+    central differences of the runtime's loop) stays within 2e-6 rad of the loop for a
+    1 % change at tilts up to 90 degrees (5e-5 rad for 5 %), and replaces the 2000-step
+    loop that every evaluation ran (17 ms of a paper-preset Jacobian).
+    """
+    from pipeline.orientation import initial_quaternion
+
+    kw = dict(kp_init=params.kp_init, init_iterations=params.init_iterations)
+    q = initial_quaternion(init_acc, fs_hz, **kw)
+    h = 1e-3 * fs_hz
+    dq = (initial_quaternion(init_acc, fs_hz + h, **kw)
+          - initial_quaternion(init_acc, fs_hz - h, **kw)) / (2.0 * h)
+    return q, dq
 
 
 def stack_legs(legs: list[LegData]) -> LegData:

@@ -8,7 +8,7 @@ import jax
 
 from ._jax import jnp
 
-__all__ = ["mahony_update", "mahony", "estimate_orientation"]
+__all__ = ["mahony_update", "initial_quaternion", "mahony", "gyro_bias", "estimate_orientation"]
 
 
 def mahony_update(q, gyr, acc, kp, dt):
@@ -32,19 +32,19 @@ def mahony_update(q, gyr, acc, kp, dt):
     return qn / jnp.sqrt(jnp.sum(qn * qn))
 
 
-def mahony(acc, gyr, fs_hz, weight, *, init_acc, kp_init, kp_stance, kp_motion,
-           init_iterations: int):
-    """``(N, 4)`` quaternions; ``gyr`` bias-corrected, ``weight`` the soft stance weight."""
+def initial_quaternion(q_build, dq_dfs, fs_build_hz, fs_hz):
+    """The runtime's converged start (:func:`pipeline.orientation.initial_quaternion`),
+    expanded to first order about the rate the structure was built at (see
+    :func:`calib.layout.build_leg`): exact there, within 2e-6 rad for a 1 % change."""
+    q = q_build + dq_dfs * (fs_hz - fs_build_hz)
+    return q / jnp.sqrt(jnp.sum(q * q))
+
+
+def mahony(acc, gyr, fs_hz, weight, *, q_init, kp_stance, kp_motion):
+    """``(N, 4)`` quaternions from ``q_init``; ``gyr`` bias-corrected, ``weight`` the soft
+    stance weight."""
     dt = 1.0 / fs_hz
-    zero = jnp.zeros(3)
-    q0 = jnp.array([1.0, 0.0, 0.0, 0.0])
-    q0 = jax.lax.fori_loop(0, init_iterations,
-                           lambda _, q: mahony_update(q, zero, init_acc, kp_init, dt), q0)
-    # The initial convergence settles on a fixed point (the tilt of the first rest) that
-    # does not depend on dt; its residual dependence on the rate after 2000 steps is of
-    # order exp(-7.8) and is left out of the derivatives (it would triple the cost of the
-    # loop under forward mode). Values are exact.
-    q0 = jax.lax.stop_gradient(q0)
+    q0 = q_init
 
     def step(q, inp):
         g, a, w = inp
@@ -55,13 +55,15 @@ def mahony(acc, gyr, fs_hz, weight, *, init_acc, kp_init, kp_stance, kp_motion,
     return qs
 
 
-def estimate_orientation(acc, gyr, fs_hz, weight, init_mask, *, kp_init, kp_stance, kp_motion,
-                         init_iterations: int):
-    """Bias from the initial rest (fixed samples), then :func:`mahony`."""
-    cnt = jnp.sum(init_mask)
-    bias = jnp.sum(gyr * init_mask[:, None], axis=0) / cnt
-    init_acc = jnp.sum(acc * init_mask[:, None], axis=0) / cnt
-    gyr_c = gyr - bias
-    q = mahony(acc, gyr_c, fs_hz, weight, init_acc=init_acc, kp_init=kp_init,
-               kp_stance=kp_stance, kp_motion=kp_motion, init_iterations=init_iterations)
+def gyro_bias(gyr, init_mask):
+    """Mean rate over the initial rest (``init_mask`` 1 there, 0 elsewhere)."""
+    return jnp.sum(gyr * init_mask[:, None], axis=0) / jnp.sum(init_mask)
+
+
+def estimate_orientation(acc, gyr, fs_hz, weight, init_mask, q_init, *, kp_stance,
+                         kp_motion):
+    """Bias from the initial rest (fixed samples), then :func:`mahony` from ``q_init``."""
+    gyr_c = gyr - gyro_bias(gyr, init_mask)
+    q = mahony(acc, gyr_c, fs_hz, weight, q_init=q_init, kp_stance=kp_stance,
+               kp_motion=kp_motion)
     return q, gyr_c

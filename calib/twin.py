@@ -23,7 +23,11 @@ __all__ = ["TwinSettings", "settings_from", "leg_forward", "batch_forward", "Leg
 
 
 class TwinSettings(NamedTuple):
-    """The runtime settings that are not fitted (static: they shape the computation)."""
+    """The runtime settings that are not fitted (static: they shape the computation).
+
+    ``kp_init`` and ``init_iterations`` shape the AHRS's start, which
+    :func:`calib.layout.build_leg` computes with the runtime's loop.
+    """
 
     hp_cutoff_hz: float = 0.001
     lp_cutoff_hz: float = 5.0
@@ -60,12 +64,13 @@ def leg_forward(data: LegData, theta, temperature_m_s2, settings: TwinSettings) 
     m = jax.lax.dynamic_slice(m, (s.edge_pad,), (n_buf,))
     w = stance.stance_weight(m, threshold, temperature_m_s2)
     w = jnp.where(data.valid, w, 1.0)
-    q, gyr_c = orientation.estimate_orientation(
-        data.acc, data.gyr, fs, w, data.init_mask, kp_init=s.kp_init, kp_stance=s.kp_stance,
-        kp_motion=s.kp_motion, init_iterations=s.init_iterations)
-    a_e = integration.earth_acceleration(q, data.acc)
-    vref = integration.pivot_velocity(q, gyr_c, data.pivot_r) if s.pivot else None
-    _, p = integration.integrate(a_e, w, fs, data.valid, scale=scale, stance_velocity=vref)
+    q_init = orientation.initial_quaternion(data.q_init, data.dq_init_dfs, data.fs_build, fs)
+    gyr_c = data.gyr - orientation.gyro_bias(data.gyr, data.init_mask)
+    u, c, vref = integration.strapdown(
+        q_init, gyr_c, data.acc, w, fs, kp_stance=s.kp_stance, kp_motion=s.kp_motion,
+        pivot_r=data.pivot_r if s.pivot else None)
+    v = integration.remove_drift(u, c, w, vref, data.valid)
+    p = integration.position(v, 1.0 / fs, scale)
     out = strides.extract_strides(p, data.contacts, data.stride_mask, fs, data.n)
     return LegOutputs(out, w, p)
 

@@ -24,7 +24,8 @@ import numpy as np
 from .errors import InputError
 from .stance import runs
 
-__all__ = ["initial_rest", "mahony", "estimate_orientation", "OrientationInfo"]
+__all__ = ["initial_rest", "initial_quaternion", "mahony", "estimate_orientation",
+           "OrientationInfo"]
 
 
 class OrientationInfo(NamedTuple):
@@ -80,13 +81,19 @@ def _mahony_step(w, x, y, z, gx, gy, gz, ax, ay, az, kp, dt):
 
 
 @numba.njit(cache=True)
-def _mahony_run(gyr, acc, stance, dt, kp_init, kp_stance, kp_motion, init_acc, init_iterations):
-    n = gyr.shape[0]
-    out = np.empty((n, 4))
+def _mahony_init(init_acc, dt, kp_init, init_iterations):
     w, x, y, z = 1.0, 0.0, 0.0, 0.0
     ia0, ia1, ia2 = init_acc[0], init_acc[1], init_acc[2]
     for _ in range(init_iterations):
         w, x, y, z = _mahony_step(w, x, y, z, 0.0, 0.0, 0.0, ia0, ia1, ia2, kp_init, dt)
+    return w, x, y, z
+
+
+@numba.njit(cache=True)
+def _mahony_run(gyr, acc, stance, dt, kp_init, kp_stance, kp_motion, init_acc, init_iterations):
+    n = gyr.shape[0]
+    out = np.empty((n, 4))
+    w, x, y, z = _mahony_init(init_acc, dt, kp_init, init_iterations)
     for t in range(n):
         kp = kp_stance if stance[t] else kp_motion
         w, x, y, z = _mahony_step(w, x, y, z, gyr[t, 0], gyr[t, 1], gyr[t, 2],
@@ -96,6 +103,15 @@ def _mahony_run(gyr, acc, stance, dt, kp_init, kp_stance, kp_motion, init_acc, i
         out[t, 2] = y
         out[t, 3] = z
     return out
+
+
+def initial_quaternion(
+    init_acc_m_s2: np.ndarray, fs_hz: float, *, kp_init: float = 1.0, init_iterations: int = 2000
+) -> np.ndarray:
+    """The orientation :func:`mahony` starts from: ``init_iterations`` updates from the
+    identity with gain ``kp_init`` on ``init_acc_m_s2`` and zero rate, ``(4,)``."""
+    return np.array(_mahony_init(np.ascontiguousarray(init_acc_m_s2, dtype=np.float64),
+                                 1.0 / fs_hz, float(kp_init), int(init_iterations)))
 
 
 def mahony(

@@ -252,3 +252,41 @@ def test_single_stride_and_padded_slots_are_finite():
     hard = batch_outputs(b.data, x.at[0].set(params.stationary_threshold_m_s2), index, HARD_T,
                          b.settings)
     assert abs(float(hard.length_m[0, 0]) - ref.strides.length_m[0]) < 1e-6
+
+
+def test_strapdown_equals_the_stages_one_after_another(small_batch):
+    """The fused scan (AHRS, gravity removal, velocity recurrence) against the stage
+    functions run in turn, with their derivatives; and the AHRS start against the
+    runtime's loop at the build rate and at another rate."""
+    from calib import integration, orientation
+    from pipeline.orientation import initial_quaternion
+
+    b = small_batch
+    d = jax.tree_util.tree_map(lambda a: a[0], b.data)
+    rng = np.random.default_rng(0)
+    w = jnp.asarray(rng.uniform(0.0, 1.0, d.acc.shape[0]))
+    bias = orientation.gyro_bias(d.gyr, d.init_mask)
+    init_acc = np.asarray(d.acc)[np.asarray(d.init_mask) > 0].mean(axis=0)
+    for fs in (FS, FS * 1.01):
+        q0 = orientation.initial_quaternion(d.q_init, d.dq_init_dfs, d.fs_build, fs)
+        ref = initial_quaternion(init_acc, fs)
+        assert 2 * np.arccos(min(1.0, abs(float(np.dot(np.asarray(q0), ref))))) < 2e-6
+
+    def fused(fs, w):
+        q0 = orientation.initial_quaternion(d.q_init, d.dq_init_dfs, d.fs_build, fs)
+        u, c, _ = integration.strapdown(q0, d.gyr - bias, d.acc, w, fs, kp_stance=0.5,
+                                        kp_motion=0.0)
+        return integration.remove_drift(u, c, w, jnp.zeros_like(u), d.valid)
+
+    def staged(fs, w):
+        q0 = orientation.initial_quaternion(d.q_init, d.dq_init_dfs, d.fs_build, fs)
+        q = orientation.mahony(d.acc, d.gyr - bias, fs, w, q_init=q0, kp_stance=0.5,
+                               kp_motion=0.0)
+        return integration.integrate(integration.earth_acceleration(q, d.acc), w, fs,
+                                     d.valid)[0]
+
+    args = (jnp.asarray(FS), w)
+    tangents = (jnp.asarray(1.0), jnp.asarray(rng.normal(size=w.shape)))
+    (va, ta), (vb, tb) = (jax.jvp(f, args, tangents) for f in (fused, staged))
+    assert np.abs(np.asarray(va - vb)).max() < 1e-9 * np.abs(np.asarray(vb)).max()
+    assert np.abs(np.asarray(ta - tb)).max() < 1e-7 * np.abs(np.asarray(tb)).max()
