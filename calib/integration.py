@@ -94,9 +94,12 @@ def _strapdown_step(carry, inp, dt, kp_stance, kp_motion, pivot_r):
     g, a, w, integrating = inp
     q = mahony_update(q, g, a, w * kp_stance + (1.0 - w) * kp_motion, dt)
     a_e = earth_acceleration(q, a) * integrating
-    vref = pivot_velocity(q, g, pivot_r) if pivot_r is not None else jnp.zeros(3)
-    u = (1.0 - w) * (u + a_e * dt) + w * vref
     c = (1.0 - w) * (c + 1.0)
+    if pivot_r is None:  # plain update: the stance velocity is zero (not stored)
+        u = (1.0 - w) * (u + a_e * dt)
+        return (q, u, c), (u, c)
+    vref = pivot_velocity(q, g, pivot_r)
+    u = (1.0 - w) * (u + a_e * dt) + w * vref
     return (q, u, c), (u, c, vref)
 
 
@@ -155,4 +158,5 @@ def strapdown(q0, gyr, acc, weight, fs_hz, *, kp_stance, kp_motion, pivot_r=None
     :func:`pivot_velocity` and the first recurrence of :func:`integrate` run one after
     another (tested), without storing the orientation and its tangents.
     """
-    return _strapdown(q0, gyr, acc, weight, 1.0 / fs_hz, kp_stance, kp_motion, pivot_r)
+    out = _strapdown(q0, gyr, acc, weight, 1.0 / fs_hz, kp_stance, kp_motion, pivot_r)
+    return out if pivot_r is not None else (*out, jnp.zeros_like(out[0]))
