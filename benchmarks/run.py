@@ -120,17 +120,15 @@ def _write_canonical(path: Path, block: np.ndarray) -> None:
 
 
 def bench_command():
-    left, _, what = long_recording(40)
+    sizes_min = (10, 25, 40, 60)
+    left, _, what = long_recording(max(sizes_min))
     exe = Path(sys.executable).with_name("gaitcal")
     with tempfile.TemporaryDirectory() as tmp:
-        sizes = {}
-        for minutes in (10, 40):
+        ns, best_s = [], []
+        for minutes in sizes_min:
             n = int(minutes * 60 * FS)
             path = Path(tmp) / f"walk_{minutes}min.csv"
             _write_canonical(path, left[:n])
-            sizes[minutes] = (path, n)
-        times = {}
-        for minutes, (path, n) in sizes.items():
             best = np.inf
             for _ in range(4):
                 t0 = time.perf_counter()
@@ -138,14 +136,16 @@ def bench_command():
                                 str(Path(tmp) / "s.csv"), "--force"], check=True,
                                capture_output=True)
                 best = min(best, time.perf_counter() - t0)
-            times[minutes] = best
             mb = path.stat().st_size / 1e6
+            path.unlink()
+            ns.append(n)
+            best_s.append(best)
             print(f"[command] gaitcal process on {minutes} min ({n} samples, {mb:.0f} MB): "
-                  f"{best:.2f} s")
-        dn = sizes[40][1] - sizes[10][1]
-        dt = times[40] - times[10]
-        print(f"[command] whole command, CSV parsing included, start-up excluded "
-              f"(difference of two sizes): {dn / dt / 1e6:.2f} M samples/s")
+                  f"{best:.2f} s (best of 4)")
+        slope, start = np.polyfit(np.asarray(ns, float), np.asarray(best_s), 1)
+        print(f"[command] whole command, CSV parsing included, start-up excluded (slope of the "
+              f"best times against size, {len(ns)} sizes): {1 / slope / 1e6:.2f} M samples/s; "
+              f"start-up {start:.2f} s")
 
 
 def bench_memory():

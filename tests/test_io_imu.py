@@ -658,3 +658,23 @@ def test_packet_analysis_finds_two_consecutive_lost_samples(first):
     a = analyse_packet_numbers(_ximu_packets(3000, lost=(first, first + 1)))
     assert a.n_missing.sum() == 2
     assert a.positions.tolist() == [first]
+
+
+def test_gravity_check_of_a_long_recording_reads_blocks_spread_over_it():
+    """Beyond ~17 minutes the check reads 64 blocks spread over the recording; the rest
+    level it finds is the one of the whole recording, and wrong units still show."""
+    from pipeline.io._common import _CHECK_MAX_SAMPLES
+
+    rng = np.random.default_rng(0)
+    fs = 256.0
+    n = 4 * _CHECK_MAX_SAMPLES
+    t = np.arange(n) / fs
+    # walking with short stances: |a| varies by 3 m/s^2 except in 0.3 s of every 1.1 s
+    moving = (t % 1.1) > 0.3
+    acc = np.zeros((n, 3))
+    acc[:, 2] = 9.81 + moving * 3.0 * np.sin(2 * np.pi * 2.0 * t) + rng.normal(0, 0.02, n)
+    whole = gravity_check(acc[:_CHECK_MAX_SAMPLES], fs)
+    long = gravity_check(acc, fs)
+    assert long.verdict == whole.verdict == "ok"
+    assert abs(long.rest_norm_m_s2 - 9.81) < 0.01
+    assert gravity_check(acc / 9.81, fs).verdict == "as_if_g"

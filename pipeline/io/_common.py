@@ -73,6 +73,21 @@ class GravityCheck(NamedTuple):
         return f"gravity check: |acc| at rest {self.rest_norm_m_s2:.3f} m/s^2 ({text})"
 
 
+_CHECK_MAX_SAMPLES = 1 << 18  # about 17 minutes at 256 Hz
+_CHECK_BLOCKS = 64
+
+
+def _check_blocks(n: int, window: int) -> list[slice]:
+    """The whole recording, or for a long one 64 blocks spread evenly over it that
+    hold ``_CHECK_MAX_SAMPLES`` in all (an hour at 256 Hz: every fourth stretch of 16 s):
+    a units check needs the quiet samples of many stances, not of every one."""
+    if n <= _CHECK_MAX_SAMPLES:
+        return [slice(0, n)]
+    size = max(_CHECK_MAX_SAMPLES // _CHECK_BLOCKS, 4 * window)
+    starts = np.linspace(0, n - size, _CHECK_BLOCKS).astype(np.int64)
+    return [slice(int(s), int(s) + size) for s in starts]
+
+
 def gravity_check(acc_m_s2: np.ndarray, fs_hz: float | None = None) -> GravityCheck:
     """Check accelerometer units by the gravity magnitude at rest.
 
@@ -92,10 +107,15 @@ def gravity_check(acc_m_s2: np.ndarray, fs_hz: float | None = None) -> GravityCh
     window = max(window, 3)
     if acc.shape[0] < max(2 * window, 10):
         return GravityCheck(float("nan"), window, "inconclusive")
-    m = np.linalg.norm(acc, axis=1)
-    mu = uniform_filter1d(m, window, mode="nearest")
-    var = uniform_filter1d(m * m, window, mode="nearest") - mu * mu
-    sd = np.sqrt(np.maximum(var, 0.0))
+    sd, m = [], []
+    for block in _check_blocks(acc.shape[0], window):
+        a = acc[block]
+        mb = np.sqrt(np.einsum("ij,ij->i", a, a))
+        mu = uniform_filter1d(mb, window, mode="nearest")
+        var = uniform_filter1d(mb * mb, window, mode="nearest") - mu * mu
+        sd.append(np.sqrt(np.maximum(var, 0.0)))
+        m.append(mb)
+    sd, m = np.concatenate(sd), np.concatenate(m)
     quiet = sd <= np.quantile(sd, 0.1)
     norm = float(np.median(m[quiet]))
     g = STANDARD_GRAVITY_M_S2
@@ -191,6 +211,13 @@ def _settle_units(
     return acc_u, gyr_u, notes
 
 
+def _to_si(values: np.ndarray, factor: float) -> np.ndarray:
+    """``values * factor`` as a new contiguous array (one pass; none when already so)."""
+    if factor == 1.0:
+        return np.ascontiguousarray(values, dtype=np.float64)
+    return np.multiply(values, factor, dtype=np.float64)
+
+
 def finish(
     raw: RawImu,
     *,
@@ -228,11 +255,15 @@ def finish(
         notes.append(
             f"{n_dup} exact duplicate rows dropped (same {key_name} and values as the row before)"
         )
-    lines = raw.lines[keep]
-    rows = np.flatnonzero(keep).astype(np.int64)
-    acc, gyr = raw.acc[keep], raw.gyr[keep]
-    time_s = None if raw.time_s is None else raw.time_s[keep]
-    counter = None if raw.counter is None else raw.counter[keep]
+    if n_dup:
+        lines = raw.lines[keep]
+        rows = np.flatnonzero(keep).astype(np.int64)
+        acc, gyr = raw.acc[keep], raw.gyr[keep]
+        time_s = None if raw.time_s is None else raw.time_s[keep]
+        counter = None if raw.counter is None else raw.counter[keep]
+    else:  # nothing dropped: no copies of a long recording
+        lines, rows = raw.lines, np.arange(n_rows, dtype=np.int64)
+        acc, gyr, time_s, counter = raw.acc, raw.gyr, raw.time_s, raw.counter
     # 2. order.
     if time_s is not None:
         repair.check_increasing(
@@ -267,8 +298,8 @@ def finish(
         fs_for_check = 1.0 / float(np.median(np.diff(time_s)))
     acc_u, gyr_u, unit_notes = _settle_units(raw, acc_unit, gyr_unit, fs_for_check)
     notes.extend(unit_notes)
-    acc_si = acc * ACC_TO_SI[acc_u]
-    gyr_si = gyr * GYR_TO_SI[gyr_u]
+    acc_si = _to_si(acc, ACC_TO_SI[acc_u])
+    gyr_si = _to_si(gyr, GYR_TO_SI[gyr_u])
     # 5. fill.
     gaps: tuple[tuple[int, int], ...] = ()
     row_index = rows

@@ -218,7 +218,6 @@ def fast_numeric(text: str | bytes, n_header: int = 1) -> np.ndarray | None:
     data = text if isinstance(text, bytes) else text.encode("utf-8")
     if b'"' in data or b"\r" in data:
         return None
-    body_lines = data.count(b"\n") + (0 if data.endswith(b"\n") else 1)
     first = data[: data.find(b"\n")] if b"\n" in data else data
     n_cols = first.count(b",") + 1
     try:
@@ -233,16 +232,17 @@ def fast_numeric(text: str | bytes, n_header: int = 1) -> np.ndarray | None:
         )
     except (pa.ArrowInvalid, pa.ArrowTypeError, pa.ArrowNotImplementedError):
         return None
-    if tbl.num_rows == 0 or tbl.num_rows != body_lines - n_header:
+    # Blank lines become rows of nulls (refused below), ragged rows and quoting are
+    # refused above, so every line after the header is a row: no need to count them.
+    if tbl.num_rows == 0:
         return None
-    cols = []
-    for col in tbl.columns:
+    out = np.empty((tbl.num_rows, tbl.num_columns))  # one copy, straight from Arrow
+    for i, col in enumerate(tbl.columns):
         if not pa.types.is_floating(col.type) and not pa.types.is_integer(col.type):
             return None
         if col.null_count:
             return None
-        cols.append(col.to_numpy().astype(np.float64, copy=False))
-    out = np.column_stack(cols)
+        out[:, i] = col.to_numpy()
     if not np.isfinite(out).all():
         return None
     return out

@@ -121,7 +121,8 @@ def _parse(path: Path, header, table: Table | None, fast: np.ndarray | None, lin
     names = [header[c] for c in cols]
     extra_cols = [seen[c] for c in ("time_s", "sample") if c in seen]
     if fast is not None:
-        block = fast[:, cols + extra_cols]
+        order = cols + extra_cols
+        block = fast if order == list(range(fast.shape[1])) else fast[:, order]
     else:
         block = numeric_block(table, cols + extra_cols, names + [header[c] for c in extra_cols])
     time_s = block[:, 6 + extra_cols.index(seen["time_s"])] if "time_s" in seen else None
