@@ -32,7 +32,7 @@ def jerkage(acc_m_s2: np.ndarray, fs_hz: float) -> np.ndarray:
 
 def acc_magnitude_feature(acc_m_s2: np.ndarray, fs_hz: float) -> np.ndarray:
     """Raw acceleration magnitude ``|a|`` (m/s^2): the alternative feature of the seed."""
-    return np.linalg.norm(acc_m_s2, axis=1)
+    return np.sqrt(np.einsum("ij,ij->i", acc_m_s2, acc_m_s2))
 
 
 def initial_contacts(

@@ -157,9 +157,8 @@ def detect_stance(
     m = filtered_magnitude(acc_m_s2, fs_hz, hp_cutoff_hz=hp_cutoff_hz,
                            lp_cutoff_hz=lp_cutoff_hz, edge=edge)
     k = max(1, int(round(0.1 * fs_hz)))
-    mag = np.linalg.norm(acc_m_s2, axis=1)
-    dev = (float(np.mean(np.abs(mag[:k] - STANDARD_GRAVITY_M_S2))),
-           float(np.mean(np.abs(mag[-k:] - STANDARD_GRAVITY_M_S2))))
+    dev = tuple(float(np.mean(np.abs(np.linalg.norm(end, axis=1) - STANDARD_GRAVITY_M_S2)))
+                for end in (acc_m_s2[:k], acc_m_s2[-k:]))
     return m < threshold_m_s2, StanceInfo(m, dev)
 
 
