@@ -17,7 +17,8 @@ import numpy as np
 
 from ..errors import InputError, where
 
-__all__ = ["Table", "read_text", "read_table", "numeric_block", "fast_numeric"]
+__all__ = ["Table", "read_text", "read_table", "numeric_block", "fast_columns", "fast_numeric",
+           "stack_columns"]
 
 _CONTROL = re.compile("[\x00-\x08\x0b\x0c\x0e-\x1f\x7f]")
 _NOT_CONTROL = bytes(b for b in range(256) if not (b < 32 and b not in (9, 10, 13) or b == 127))
@@ -202,15 +203,16 @@ def numeric_block(
     return out
 
 
-def fast_numeric(text: str | bytes, n_header: int = 1) -> np.ndarray | None:
-    """All data cells as float64 through pyarrow's CSV reader, or None.
+def fast_columns(text: str | bytes, n_header: int = 1) -> list[np.ndarray] | None:
+    """All data cells as float64 columns through pyarrow's CSV reader, or None.
 
     The fast path of a well-formed numeric table (about 20 times the speed of the
     ``csv`` module here). It gives up, returning None, on anything unusual: a cell that
     is not a number, a missing or non-finite value, blank or ragged rows, quoting. The
     caller then takes the careful path (:func:`read_table` and :func:`numeric_block`),
     which names the line and column of the problem. Data row ``i`` is file line
-    ``n_header + 1 + i`` whenever this returns an array.
+    ``n_header + 1 + i`` whenever this returns columns (read-only views of Arrow's
+    buffers: no copy is made here).
     """
     import pyarrow as pa
     from pyarrow import csv as pacsv
@@ -236,13 +238,28 @@ def fast_numeric(text: str | bytes, n_header: int = 1) -> np.ndarray | None:
     # refused above, so every line after the header is a row: no need to count them.
     if tbl.num_rows == 0:
         return None
-    out = np.empty((tbl.num_rows, tbl.num_columns))  # one copy, straight from Arrow
-    for i, col in enumerate(tbl.columns):
+    cols = []
+    for col in tbl.columns:
         if not pa.types.is_floating(col.type) and not pa.types.is_integer(col.type):
             return None
         if col.null_count:
             return None
-        out[:, i] = col.to_numpy()
-    if not np.isfinite(out).all():
-        return None
+        arr = col.to_numpy().astype(np.float64, copy=False)
+        if not np.isfinite(arr).all():
+            return None
+        cols.append(arr)
+    return cols
+
+
+def fast_numeric(text: str | bytes, n_header: int = 1) -> np.ndarray | None:
+    """:func:`fast_columns` as one ``(rows, columns)`` array, or None."""
+    cols = fast_columns(text, n_header)
+    return None if cols is None else np.column_stack(cols)
+
+
+def stack_columns(cols: list[np.ndarray]) -> np.ndarray:
+    """``(n, len(cols))`` C-contiguous array of equal-length columns (one write each)."""
+    out = np.empty((cols[0].shape[0], len(cols)))
+    for i, c in enumerate(cols):
+        out[:, i] = c
     return out

@@ -20,7 +20,7 @@ from .._atomic import atomic_path, check_writable
 from ..errors import InputError, where
 from ..types import LegRecording
 from ._common import ACC_TO_SI, ACC_UNITS, GYR_TO_SI, GYR_UNITS, RawImu, check_unit_option
-from ._csv import Table, fast_numeric, numeric_block, read_table
+from ._csv import Table, fast_columns, numeric_block, read_table, stack_columns
 
 __all__ = ["parse_canonical", "write_canonical_imu", "is_canonical_header"]
 
@@ -59,25 +59,26 @@ def parse_canonical_bytes(path: Path, data: bytes) -> RawImu | None:
     header = _header(path, head)
     if not is_canonical_header(header):
         return None
-    fast = fast_numeric(data, 1)
-    if fast is None or fast.shape[1] != len(header):
+    fast = fast_columns(data, 1)
+    if fast is None or len(fast) != len(header):
         return None
-    lines = np.arange(2, 2 + fast.shape[0], dtype=np.int64)
+    lines = np.arange(2, 2 + fast[0].shape[0], dtype=np.int64)
     return _parse(path, header, None, fast, lines)
 
 
 def parse_canonical(path: Path, text: str) -> RawImu:
-    fast = fast_numeric(text, 1)
+    fast = fast_columns(text, 1)
     if fast is not None:
         header = _header(path, text)
-        if fast.shape[1] == len(header):
-            lines = np.arange(2, 2 + fast.shape[0], dtype=np.int64)
+        if len(fast) == len(header):
+            lines = np.arange(2, 2 + fast[0].shape[0], dtype=np.int64)
             return _parse(path, header, None, fast, lines)
     table: Table = read_table(path, 1, text=text)
     return _parse(path, table.header[0], table, None, table.lines)
 
 
-def _parse(path: Path, header, table: Table | None, fast: np.ndarray | None, lines) -> RawImu:
+def _parse(path: Path, header, table: Table | None, fast: list[np.ndarray] | None,
+           lines) -> RawImu:
     seen: dict[str, int] = {}
     for j, name in enumerate(header):
         if name in seen:
@@ -121,14 +122,14 @@ def _parse(path: Path, header, table: Table | None, fast: np.ndarray | None, lin
     names = [header[c] for c in cols]
     extra_cols = [seen[c] for c in ("time_s", "sample") if c in seen]
     if fast is not None:
-        order = cols + extra_cols
-        block = fast if order == list(range(fast.shape[1])) else fast[:, order]
+        columns = [fast[c] for c in cols + extra_cols]
     else:
         block = numeric_block(table, cols + extra_cols, names + [header[c] for c in extra_cols])
-    time_s = block[:, 6 + extra_cols.index(seen["time_s"])] if "time_s" in seen else None
+        columns = list(block.T)
+    time_s = columns[6 + extra_cols.index(seen["time_s"])] if "time_s" in seen else None
     counter = None
     if "sample" in seen:
-        counter = block[:, 6 + extra_cols.index(seen["sample"])]
+        counter = columns[6 + extra_cols.index(seen["sample"])]
         frac = counter != np.rint(counter)
         if frac.any():
             i = int(np.argmax(frac))
@@ -139,8 +140,8 @@ def _parse(path: Path, header, table: Table | None, fast: np.ndarray | None, lin
     return RawImu(
         path=path,
         fmt="canonical",
-        acc=block[:, 0:3],
-        gyr=block[:, 3:6],
+        acc=stack_columns(columns[0:3]),
+        gyr=stack_columns(columns[3:6]),
         acc_unit=units["acc"][0],
         gyr_unit=units["gyr"][0],
         unit_source="column names",
