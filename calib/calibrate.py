@@ -195,14 +195,15 @@ def _leg_params(spec: CalibrationSpec, theta) -> LegParams:
                              fs_effective_hz=float(theta[1]), scale=float(theta[2]))
 
 
-def _targets(legs, values, index, batch: Batch, spec: CalibrationSpec, rate_index) -> Targets:
+def _targets(legs, values, index, batch: Batch, spec: CalibrationSpec, rate_index,
+             check_offset: bool = True) -> Targets:
     L = batch.n_legs
     S = int(batch.data.stride_mask.shape[1])
     t = empty_targets(L, S, n_pairs=max(1, L), n_rates=max(1, len(rate_index)))
     t = t._replace(horizontal=np.asarray(spec.length == "horizontal"))
     obj = spec.objectives
     if "mocap" in obj:
-        t = _mocap_targets(t, legs, values, index, spec, rate_index)
+        t = _mocap_targets(t, legs, values, index, spec, rate_index, check_offset)
     if "endpoint" in obj:
         pl, pr, pm = np.zeros(L, int), np.zeros(L, int), np.zeros(L, bool)
         k = 0
@@ -249,12 +250,14 @@ _SEGMENTATION_ERRORS = [0]
 
 
 def _mocap_targets(t: Targets, legs, values, index, spec: CalibrationSpec,
-                   rate_index) -> Targets:
+                   rate_index, check_offset: bool = True) -> Targets:
     """Reference lengths and mocap-event durations per IMU stride, and each device's rate
-    on the mocap clock (:mod:`pipeline.agreement`)."""
-    from pipeline.agreement.clock import cross_correlate
+    on the mocap clock (:mod:`pipeline.agreement`).
+
+    ``check_offset``: cross-check the manifest's offsets against a global
+    cross-correlation (done on the first build; the data do not change after it).
+    """
     from pipeline.agreement.evaluate import match_trial
-    from pipeline.agreement.reference import plate_track
     from pipeline.study import LegRun, TrialRun
 
     clock: dict[int, list[float]] = {}
@@ -281,16 +284,13 @@ def _mocap_targets(t: Targets, legs, values, index, spec: CalibrationSpec,
                                                   "calibration", res))
         # clock="xcorr": the reference must not depend on the rate being fitted
         matches = match_trial(TrialRun(trial, {s: r for s, (_, r) in runs.items()}),
-                              clock="xcorr")
-        for side, (i, run) in runs.items():
-            link = trial.mocap_links.get(side)
-            if link is None or not link.offset_given:
-                continue
-            sync = cross_correlate(run.recording.gyr_rad_s, run.fs_hz,
-                                   plate_track(trial.mocap, link.markers), fit_rate=True,
-                                   fixed_offset_s=link.offset_s)
-            if sync is not None and sync.peak >= 0.7:
-                clock.setdefault(int(index[i][1]), []).append(sync.fs_hz)
+                              clock="xcorr", check_offset=check_offset)
+        for side, m in matches.items():
+            link = trial.mocap_links[side]
+            # the match's own clock: the rate fitted by cross-correlation at the manifest's
+            # offset (kept only when the correlation is clear, r >= 0.7)
+            if link.offset_given and m.clock.fs_source == "xcorr" and m.sync is not None:
+                clock.setdefault(int(index[runs[side][0]][1]), []).append(m.clock.fs_hz)
         for side, m in matches.items():
             i = runs[side][0]
             k = min(m.n, S)
@@ -388,7 +388,8 @@ def calibrate(study: Study | tuple[Trial, ...], spec: CalibrationSpec) -> Calibr
         for trial_values, how in candidates:
             try:
                 b_new = _build(legs, trial_values, index, spec, n_buffer, n_contacts)
-                t_new = _targets(legs, trial_values, index, b_new, spec, rate_index)
+                t_new = _targets(legs, trial_values, index, b_new, spec, rate_index,
+                                 check_offset=False)  # checked on the first build
             except FitError:
                 continue
             seg_new = _SEGMENTATION_ERRORS[0]
