@@ -146,15 +146,12 @@ def residual_vector(problem: FitProblem, u, temperature: float) -> np.ndarray:
     return np.asarray(_residual_jit(jnp.asarray(u), _args(problem, temperature)))
 
 
-#: Stopping tolerances (rtol, atol) of a Levenberg-Marquardt run: the final temperature's,
-#: the softer temperatures' (they only warm-start the next one) and the starts'
-#: competition (enough to rank them). Arrays, so that one compiled solver serves all.
-TOL_FINAL, TOL_ANNEAL, TOL_START = (1e-6, 1e-8), (1e-4, 1e-6), (1e-2, 1e-3)
-
-
-def _least_squares(u0, args, max_steps: int, tol: tuple[float, float] = TOL_FINAL):
-    rtol, atol = jnp.asarray(tol[0]), jnp.asarray(tol[1])
-    solver = optx.LevenbergMarquardt(rtol=rtol, atol=atol)
+def _least_squares(u0, args, max_steps: int):
+    # Every start and temperature runs to the full stop. Starts that competed to a loose
+    # stop (rtol 1e-2), and softer temperatures stopped at 1e-4, were tried and refused:
+    # on a 60-wearer cohort they sent 4 fits into the spurious basin of tiny thresholds
+    # (a threshold at its 0.05 bound) that the full stop avoids.
+    solver = optx.LevenbergMarquardt(rtol=1e-6, atol=1e-8)
     sol = optx.least_squares(_residual_fn, solver, u0, args, max_steps=max_steps, throw=False)
     ok = bool(sol.result == optx.RESULTS.successful)
     name = SOLVER_NAME
@@ -164,7 +161,7 @@ def _least_squares(u0, args, max_steps: int, tol: tuple[float, float] = TOL_FINA
         r0 = np.asarray(_residual_jit(u0, args))
         r1 = np.asarray(_residual_jit(sol.value, args))
         if not (np.all(np.isfinite(r1)) and r1 @ r1 < r0 @ r0):
-            sol2 = optx.least_squares(_residual_fn, optx.Dogleg(rtol=rtol, atol=atol), u0, args,
+            sol2 = optx.least_squares(_residual_fn, optx.Dogleg(rtol=1e-6, atol=1e-8), u0, args,
                                       max_steps=max_steps, throw=False)
             if bool(sol2.result == optx.RESULTS.successful):
                 sol, ok, name = sol2, True, FALLBACK_NAME
@@ -178,12 +175,7 @@ def solve(
     threshold_starts: tuple[float, ...] = (1.0, 0.6, 1.6),
     max_steps: int = 40,
 ) -> FitResult:
-    """Fit the free parameters; see the module docstring.
-
-    The threshold starts compete at the softest temperature, each run to a loose stop
-    (:data:`TOL_START`); the best one goes on there and is annealed, each softer
-    temperature to :data:`TOL_ANNEAL` and the final one to :data:`TOL_FINAL`.
-    """
+    """Fit the free parameters; see the module docstring."""
     n_free = int(problem.free.sum())
     if n_free == 0:
         raise ValueError("nothing to fit: every parameter is fixed")
@@ -194,38 +186,24 @@ def solve(
     cost_before = float(0.5 * r0 @ r0)
     best = None
     starts = threshold_starts if is_thr.any() else (1.0,)
-
-    def tol(k):
-        return TOL_FINAL if k == len(temperatures) - 1 else TOL_ANNEAL
-
     init, lo, hi = (np.asarray(a)[problem.free] for a in _init_bounds(problem))
     for mult in starts:  # the starts compete at the softest temperature ...
         target = np.clip(init * mult, lo + 1e-3 * (hi - lo), hi - 1e-3 * (hi - lo))
         logit = lambda v: np.log((v - lo) / (hi - v))  # noqa: E731
         u = jnp.asarray(np.where(is_thr, logit(target) - logit(init), 0.0))
-        sol, ok, name = _least_squares(u, _args(problem, temperatures[0]), max_steps,
-                                       TOL_START if len(starts) > 1 else tol(0))
+        sol, ok, name = _least_squares(u, _args(problem, temperatures[0]), max_steps)
         r = residual_vector(problem, sol.value, temperatures[0])
         cost = float(0.5 * r @ r)
-        n = int(sol.stats["num_steps"])
-        steps_all = n if best is None else best[3] + n
         if np.isfinite(cost) and (best is None or cost < best[0]):
-            best = (cost, sol.value, ok, steps_all, name)
-        elif best is not None:
-            best = best[:3] + (steps_all,) + best[4:]
+            best = (cost, sol.value, ok, int(sol.stats["num_steps"]), name)
     if best is None:
         raise FloatingPointError("every start of the fit gave a non-finite cost")
     _, u, ok_all, steps, name = best
-    if len(starts) > 1:  # ... the best goes on at the softest temperature ...
-        sol, ok_all, name = _least_squares(u, _args(problem, temperatures[0]), max_steps,
-                                           tol(0))
+    for T in temperatures[1:]:  # ... and the best one is annealed to the hard limit
+        sol, ok, name = _least_squares(u, _args(problem, T), max_steps)
         u = sol.value
         steps += int(sol.stats["num_steps"])
-    for k in range(1, len(temperatures)):  # ... and is annealed to the hard limit
-        sol, ok, name = _least_squares(u, _args(problem, temperatures[k]), max_steps, tol(k))
-        u = sol.value
-        steps += int(sol.stats["num_steps"])
-        ok_all = ok if k == len(temperatures) - 1 else ok_all
+        ok_all &= ok
     r = residual_vector(problem, u, temperatures[-1])
     best = (float(0.5 * r @ r), u, ok_all, steps, name)
     cost, u, converged, steps, solver_name = best
