@@ -114,7 +114,13 @@ def build_leg(
         raise ValueError(f"buffer {N} shorter than the recording ({n})")
     res = process_leg(acc_m_s2, gyr_rad_s, fs_hz, params, ic_feature=ic_feature)
     if res.bouts.shape[0] != 1:
-        raise ValueError("the twin handles one walking bout per recording")
+        from pipeline.errors import FitError
+
+        raise FitError(
+            f"at threshold {params.stationary_threshold_m_s2:.3g} m/s^2 and {fs_hz:.6g} Hz the"
+            f" runtime splits this recording into {res.bouts.shape[0]} walking bouts (a rest"
+            " of 5 s or more inside it); the fit handles one bout per recording: cut the"
+            " recording at the rest, or check the stationary threshold")
     p = pad_length(params.filter_edge)
     m = p + N + p
     mag = np.linalg.norm(acc_m_s2, axis=1)

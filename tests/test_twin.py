@@ -290,3 +290,15 @@ def test_strapdown_equals_the_stages_one_after_another(small_batch):
     (va, ta), (vb, tb) = (jax.jvp(f, args, tangents) for f in (fused, staged))
     assert np.abs(np.asarray(va - vb)).max() < 1e-9 * np.abs(np.asarray(vb)).max()
     assert np.abs(np.asarray(ta - tb)).max() < 1e-7 * np.abs(np.asarray(tb)).max()
+
+
+def test_a_recording_of_several_bouts_is_refused_with_a_clear_error():
+    """A rest of 5 s or more inside a recording splits it into bouts: the fit refuses it
+    with a FitError (recorded per subject by a cohort, skipped as a rebuild candidate)."""
+    from pipeline.errors import FitError
+
+    a, b = _walk(seed=0), _walk(seed=1, rest_s=6.0)
+    rec = LegRecording(np.vstack([a.acc_m_s2, b.acc_m_s2]), np.vstack([a.gyr_rad_s,
+                                                                     b.gyr_rad_s]), FS, "left")
+    with pytest.raises(FitError, match="walking bouts"):
+        build_batch([(LegKey("two", "1", "left", ""), rec, FS, LegParams())])
