@@ -46,7 +46,7 @@ from pipeline.types import LegRecording, Study, Trial
 
 from ._jax import jnp
 from .batch import Batch, LegKey, batch_outputs, build_batch, round_up
-from .fit import Param, FitProblem, FitResult, solve, with_init
+from .fit import FitProblem, FitResult, Param, logit_bounded, solve, with_init
 from .objectives import OBJECTIVES, Targets, empty_targets
 
 __all__ = ["CalibrationSpec", "LegInput", "Calibrated", "calibrate", "to_calibration",
@@ -453,8 +453,7 @@ def _between(problem: FitProblem, start: np.ndarray, end: np.ndarray, frac: floa
     for i, p in enumerate(problem.params):
         if p.free:
             lo, hi = p.bounds
-            z0 = np.log((start[i] - lo) / (hi - start[i]))
-            z1 = np.log((end[i] - lo) / (hi - end[i]))
+            z0, z1 = logit_bounded(start[i], lo, hi), logit_bounded(end[i], lo, hi)
             z = z0 + frac * (z1 - z0)
             out[i] = lo + (hi - lo) / (1 + np.exp(-z))
     return out

@@ -111,6 +111,13 @@ def _init_bounds(problem: FitProblem):
     return jnp.asarray(init), jnp.asarray(lo), jnp.asarray(hi)
 
 
+def logit_bounded(v, lo, hi):
+    """``logit((v - lo) / (hi - lo))``, with the fraction kept within ``[1e-9, 1 - 1e-9]``
+    as in :func:`_values`, so that a value at its bound maps to a finite number."""
+    frac = np.clip((np.asarray(v, float) - lo) / (np.asarray(hi, float) - lo), 1e-9, 1 - 1e-9)
+    return np.log(frac) - np.log1p(-frac)
+
+
 def _values(init, lo, hi, free_idx, u):
     """Physical values: ``init`` for fixed entries, the bounded map of ``u`` for free ones."""
     frac = jnp.clip((init - lo) / (hi - lo), 1e-9, 1 - 1e-9)
@@ -189,8 +196,8 @@ def solve(
     init, lo, hi = (np.asarray(a)[problem.free] for a in _init_bounds(problem))
     for mult in starts:  # the starts compete at the softest temperature ...
         target = np.clip(init * mult, lo + 1e-3 * (hi - lo), hi - 1e-3 * (hi - lo))
-        logit = lambda v: np.log((v - lo) / (hi - v))  # noqa: E731
-        u = jnp.asarray(np.where(is_thr, logit(target) - logit(init), 0.0))
+        u = jnp.asarray(np.where(is_thr, logit_bounded(target, lo, hi)
+                                 - logit_bounded(init, lo, hi), 0.0))
         sol, ok, name = _least_squares(u, _args(problem, temperatures[0]), max_steps)
         r = residual_vector(problem, sol.value, temperatures[0])
         cost = float(0.5 * r @ r)

@@ -132,3 +132,12 @@ def test_shared_threshold_gives_one_value_per_wearer(sim):
     thr = [p for p in params if p.kind == "threshold"]
     assert len(thr) == 1 and thr[0].side == "both"
     assert len(set(index[:, 0])) == 1
+
+
+def test_logit_of_a_value_at_its_bound_is_finite():
+    """Starts and shortened steps map values through the fit's logit; a value at its bound
+    (a fit that ran there) must give a finite number, not log(0)."""
+    from calib.fit import logit_bounded
+
+    z = logit_bounded(np.array([0.05, 0.49, 5.0]), 0.05, 5.0)
+    assert np.isfinite(z).all() and z[0] < z[1] < z[2]
