@@ -8,7 +8,7 @@ import jax
 
 from ._jax import jnp
 
-__all__ = ["mahony_update", "initial_quaternion", "mahony", "gyro_bias", "estimate_orientation"]
+__all__ = ["mahony_update", "initial_quaternion", "mahony", "gyro_bias"]
 
 
 def mahony_update(q, gyr, acc, kp, dt):
@@ -58,12 +58,3 @@ def mahony(acc, gyr, fs_hz, weight, *, q_init, kp_stance, kp_motion):
 def gyro_bias(gyr, init_mask):
     """Mean rate over the initial rest (``init_mask`` 1 there, 0 elsewhere)."""
     return jnp.sum(gyr * init_mask[:, None], axis=0) / jnp.sum(init_mask)
-
-
-def estimate_orientation(acc, gyr, fs_hz, weight, init_mask, q_init, *, kp_stance,
-                         kp_motion):
-    """Bias from the initial rest (fixed samples), then :func:`mahony` from ``q_init``."""
-    gyr_c = gyr - gyro_bias(gyr, init_mask)
-    q = mahony(acc, gyr_c, fs_hz, weight, q_init=q_init, kp_stance=kp_stance,
-               kp_motion=kp_motion)
-    return q, gyr_c

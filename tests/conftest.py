@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -27,3 +30,22 @@ def shared_file(relative: str) -> Path:
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(12345)
+
+
+BLOCK_JAX = textwrap.dedent(
+    """
+    import sys, importlib.abc
+    class Block(importlib.abc.MetaPathFinder):
+        def find_spec(self, name, path=None, target=None):
+            if name.split('.')[0] in ('jax', 'jaxlib', 'equinox', 'optimistix'):
+                raise ImportError('blocked: ' + name)
+    sys.meta_path.insert(0, Block())
+    """
+)
+
+
+def run_without_jax(code: str, timeout: float | None = None) -> subprocess.CompletedProcess:
+    """Run ``code`` in a fresh interpreter where importing JAX (or equinox, optimistix)
+    raises ImportError."""
+    return subprocess.run([sys.executable, "-c", BLOCK_JAX + textwrap.dedent(code)],
+                          capture_output=True, text=True, timeout=timeout)

@@ -13,7 +13,7 @@ import pytest
 
 from calib.cli import main
 from pipeline.io import read_imu
-from tests.conftest import shared_file
+from tests.conftest import run_without_jax, shared_file
 
 NGIMU = "xio-gait-tracking/short_walk.csv"
 XIMU = "ximu-gait-tracking/straightLine_CalInertialAndMag.csv"
@@ -160,17 +160,12 @@ def test_inspect_and_convert_run_without_jax(tmp_path):
     )
     code = textwrap.dedent(
         f"""
-        import sys, importlib.abc
-        class Block(importlib.abc.MetaPathFinder):
-            def find_spec(self, name, path=None, target=None):
-                if name.split('.')[0] in ('jax', 'jaxlib', 'equinox', 'optimistix'):
-                    raise ImportError('blocked: ' + name)
-        sys.meta_path.insert(0, Block())
+        import sys
         from calib.cli import main
         assert main(['inspect', {str(src)!r}, '--json']) == 0
         assert main(['convert', {str(src)!r}, '--out', {str(tmp_path / "o.csv")!r}]) == 0
         assert not any(k.split('.')[0] == 'jax' for k in sys.modules)
         """
     )
-    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    res = run_without_jax(code)
     assert res.returncode == 0, res.stderr

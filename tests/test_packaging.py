@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import subprocess
 import sys
-import textwrap
 from pathlib import Path
+
+from conftest import run_without_jax
 
 import pipeline
 from calib.cli import main
@@ -25,31 +26,13 @@ def test_console_script_version():
     assert out.stdout.strip() == f"gaitcal {pipeline.__version__}"
 
 
-_BLOCK_JAX = textwrap.dedent(
-    """
-    import sys, importlib.abc
-    class Block(importlib.abc.MetaPathFinder):
-        def find_spec(self, name, path=None, target=None):
-            if name.split('.')[0] in ('jax', 'jaxlib', 'equinox', 'optimistix'):
-                raise ImportError('blocked: ' + name)
-    sys.meta_path.insert(0, Block())
-    """
-)
-
-
-def _run_without_jax(code: str) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-c", _BLOCK_JAX + textwrap.dedent(code)], capture_output=True, text=True
-    )
-
-
 def test_blocker_really_blocks():
-    res = _run_without_jax("import jax")
+    res = run_without_jax("import jax")
     assert res.returncode != 0 and "blocked: jax" in res.stderr
 
 
 def test_pipeline_imports_without_jax():
-    res = _run_without_jax(
+    res = run_without_jax(
         """
         import pkgutil, importlib, pipeline
         for m in pkgutil.walk_packages(pipeline.__path__, 'pipeline.'):
@@ -63,7 +46,7 @@ def test_pipeline_imports_without_jax():
 
 
 def test_cli_parser_builds_without_jax():
-    res = _run_without_jax(
+    res = run_without_jax(
         """
         from calib.cli import build_parser
         build_parser()

@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import hashlib
-import subprocess
-import sys
 import textwrap
 from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import run_without_jax
 
 from calib.cli import main
 from pipeline.io import read_manifest
@@ -218,17 +217,12 @@ def test_stream_defects_survive_the_files(tmp_path):
 def test_simulate_never_imports_jax(tmp_path):
     code = textwrap.dedent(
         f"""
-        import sys, importlib.abc
-        class Block(importlib.abc.MetaPathFinder):
-            def find_spec(self, name, path=None, target=None):
-                if name.split('.')[0] in ('jax', 'jaxlib', 'equinox', 'optimistix'):
-                    raise ImportError('blocked: ' + name)
-        sys.meta_path.insert(0, Block())
+        import sys
         from calib.cli import main
         rc = main(['simulate', '--preset', 'paper', '--trials', '1', '--seed', '0', '--out', {str(tmp_path / "nj")!r}])
         assert rc == 0, rc
         assert not any(m.split('.')[0] == 'jax' for m in sys.modules)
         """
     )
-    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    res = run_without_jax(code, timeout=120)
     assert res.returncode == 0, res.stderr

@@ -17,7 +17,7 @@ import numpy as np
 
 from ..errors import InputError, where
 
-__all__ = ["Table", "read_text", "read_table", "numeric_block", "fast_columns", "fast_numeric",
+__all__ = ["Table", "read_text", "read_table", "numeric_block", "fast_columns",
            "stack_columns"]
 
 _CONTROL = re.compile("[\x00-\x08\x0b\x0c\x0e-\x1f\x7f]")
@@ -249,12 +249,6 @@ def fast_columns(text: str | bytes, n_header: int = 1) -> list[np.ndarray] | Non
             return None
         cols.append(arr)
     return cols
-
-
-def fast_numeric(text: str | bytes, n_header: int = 1) -> np.ndarray | None:
-    """:func:`fast_columns` as one ``(rows, columns)`` array, or None."""
-    cols = fast_columns(text, n_header)
-    return None if cols is None else np.column_stack(cols)
 
 
 def stack_columns(cols: list[np.ndarray]) -> np.ndarray:
