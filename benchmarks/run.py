@@ -1,7 +1,8 @@
 """``make bench``: throughput and memory of gaitcal, with peers measured in the same run.
 
 Each section prints its numbers; nothing here is a test. Run one section with
-``python benchmarks/run.py pipeline`` (sections: pipeline, command, memory, twin, fit, cohort).
+``python benchmarks/run.py pipeline`` (sections: pipeline, command, memory, twin, fit,
+cohort; ``batching`` runs inside cohort, in a process of one XLA thread).
 """
 
 from __future__ import annotations
@@ -220,34 +221,22 @@ def _fit_problem():
     scales, a threshold per subject and leg), built as :func:`calib.calibrate.calibrate`
     builds its first round. Also returns the first-call cost of the runtime in this
     process (numba's on-disk cache load, or nothing when an earlier section ran it)."""
-    from calib.batch import round_up
-    from calib.calibrate import CalibrationSpec, _build, _leg_params, _legs, _make_params, _targets
-    from calib.fit import FitProblem
+    from calib.calibrate import CalibrationSpec, initial_problem
     from pipeline.params import LegParams
     from pipeline.process import process_leg
     from pipeline.sim import simulate_study
 
     sim = simulate_study("paper", seed=0, mount="foot", n_trials=2)
     spec = CalibrationSpec({"mocap": 1.0}, base=LegParams())
-    legs = _legs(sim.study.trials)
-    params, index, _ = _make_params(legs, spec)
-    values = np.array([p.init for p in params])
-    rec = legs[0].recording
+    first = sim.study.trials[0].leg("left")
     calls = []
     for _ in range(3):
         t0 = time.perf_counter()
-        process_leg(rec.acc_m_s2, rec.gyr_rad_s, legs[0].fs_start_hz, spec.base)
+        process_leg(first.acc_m_s2, first.gyr_rad_s, 256.0, spec.base)
         calls.append(time.perf_counter() - t0)
     runtime_first_s = calls[0] - min(calls[1:])
-    n_buffer = round_up(max(leg.recording.n_samples for leg in legs), 512)
-    counts = [process_leg(leg.recording.acc_m_s2, leg.recording.gyr_rad_s, leg.fs_start_hz,
-                          _leg_params(spec, values[index[i]])).contacts.size
-              for i, leg in enumerate(legs)]
-    rate_index = np.unique(index[:, 1])
-    batch = _build(legs, values, index, spec, n_buffer, round_up(max(counts) + 4, 8))
-    targets = _targets(legs, values, index, batch, spec, rate_index)
-    problem = FitProblem(tuple(params), index, batch, targets, dict(spec.objectives),
-                         rate_index)
+    su = initial_problem(sim.study.trials, spec)
+    problem, legs = su.problem, su.legs
     return problem, legs, spec, runtime_first_s
 
 
@@ -698,19 +687,13 @@ def bench_cohort():
     goal; a smaller one gives a quicker, extrapolated figure, marked as such). The same
     cohort is fitted on a LocalCluster of one and of two single-threaded workers, with a
     warm persistent compilation cache (a first pass fills it), so the figures are fitting
-    throughput, not compile time. Batching across subjects is measured on the twin's
-    Jacobian (the fit's inner cost): one subject's legs per call against K subjects'
-    legs stacked in one call, per subject.
+    throughput, not compile time. Batching across subjects: :func:`bench_batching`, in a
+    process of one XLA thread.
     """
     import json
     import shutil
 
-    import jax
-
-    from calib._jax import jnp
-    from calib.batch import LegKey, batch_jacobian, build_batch, round_up
     from calib.cohort import CohortSpec, run_cohort
-    from pipeline.params import LegParams
     from pipeline.sim import simulate_study, write_sim_study
 
     n = int(os.environ.get("GAITCAL_BENCH_COHORT_SUBJECTS", "200"))
@@ -748,54 +731,99 @@ def bench_cohort():
         load = os.getloadavg()[0]
         print(f"  load average {load:.1f} at the end (other work on the machine slows both)")
 
-        # batching across subjects, on the twin's Jacobian
-        p = LegParams(zupt="pivot")
-        subj = sim.study.subjects[: min(4, n)]
-        per = [[(LegKey(t.subject, t.trial, side, t.leg(side).device), t.leg(side), 256.0, p)
-                for t in sim.study.by_subject(s) for side in ("left", "right")] for s in subj]
-        n_buf = round_up(max(r.n_samples for legs in per for _, r, _, _ in legs), 512)
-        from pipeline.process import process_leg
+        # batching across subjects: in a process of its own with one XLA thread, as a worker
+        from calib.cohort import worker_env
 
-        k_max = max(process_leg(r.acc_m_s2, r.gyr_rad_s, 256.0, p).contacts.size
-                    for legs in per for _, r, _, _ in legs)
-        n_c = round_up(k_max + 4, 8)
-
-        def timed(batch, n_sub):
-            x = jnp.asarray([p.stationary_threshold_m_s2] * 2 * n_sub + [256.0] * 2 * n_sub
-                            + [1.0] * 2 * n_sub)
-            idx = []
-            for j in range(n_sub):
-                for _ in range(len(per[0]) // 2):
-                    idx += [[2 * j, 2 * n_sub + 2 * j, 4 * n_sub + 2 * j],
-                            [2 * j + 1, 2 * n_sub + 2 * j + 1, 4 * n_sub + 2 * j + 1]]
-            idx = jnp.asarray(idx)
-            jax.block_until_ready(batch_jacobian(batch.data, x, idx, 0.02, batch.settings))
-            ts = []
-            for _ in range(3):
-                t0 = time.perf_counter()
-                jax.block_until_ready(batch_jacobian(batch.data, x, idx, 0.02, batch.settings))
-                ts.append(time.perf_counter() - t0)
-            return min(ts)
-
-        one = timed(build_batch(per[0], n_buffer=n_buf, n_contacts=n_c), 1)
-        k = len(per)
-        many = timed(build_batch([e for legs in per for e in legs], n_buffer=n_buf,
-                                 n_contacts=n_c), k)
-        print(f"  twin Jacobian, buffer {n_buf}: one subject ({len(per[0])} legs) "
-              f"{one * 1e3:.0f} ms; {k} subjects in one call {many * 1e3:.0f} ms = "
-              f"{many / k * 1e3:.0f} ms per subject: batching {one * k / many:.2f}x "
-              "(this process, one thread)")
+        subprocess.run([sys.executable, __file__, "batching"], check=True,
+                       env={**os.environ, **worker_env(None)})
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
 
+def bench_batching():
+    """Issue 7, batching across subjects: K subjects' fits in one ``vmap``-ped call against
+    the same fits one subject at a time, in this process (``bench_cohort`` runs it with one
+    XLA thread, as a cohort worker has). Every subject is padded to the same fixed slots
+    (buffer, contacts), which leaves its numbers unchanged (checked), so the subjects of
+    a batch differ only in their data. Two levels: the twin's Jacobian of the residuals,
+    and a whole Levenberg-Marquardt run (the fit's inner loop) at the first temperature,
+    where the batch runs in lockstep until its slowest subject stops."""
+    import equinox as eqx
+    import jax
+    import optimistix as optx
+
+    from calib import fit as F
+    from calib._jax import jnp
+    from calib.calibrate import CalibrationSpec, initial_problem
+    from pipeline.params import LegParams
+    from pipeline.sim import simulate_study
+
+    k = int(os.environ.get("GAITCAL_BENCH_BATCH_SUBJECTS", "4"))
+    sim = simulate_study("cohort", seed=11, n_subjects=k, n_trials=6, mount="shank")
+    spec = CalibrationSpec({"mocap": 1.0}, base=LegParams(zupt="pivot"))
+    subjects = sim.study.subjects
+    own = [initial_problem(sim.study.by_subject(s), spec) for s in subjects]
+    nb, nc = max(o.n_buffer for o in own), max(o.n_contacts for o in own)
+    pad = [initial_problem(sim.study.by_subject(s), spec, n_buffer=nb, n_contacts=nc).problem
+           for s in subjects]
+    T = F.DEFAULT_TEMPERATURES[0]
+    n_free = int(pad[0].free.sum())
+    u0 = jnp.zeros(n_free)
+
+    def live(problem):  # the residuals that are not padding, in order
+        r = F.residual_vector(problem, u0, T)
+        return r[r != 0]
+
+    same = max(float(np.abs(live(o.problem) - live(p)).max())
+               for o, p in zip(own, pad, strict=True))
+    args = [F._args(p, T) for p in pad]
+    stacked = jax.tree_util.tree_map(
+        lambda *xs: jnp.stack(xs) if isinstance(xs[0], jax.Array) else xs[0], *args)
+    U0 = jnp.zeros((k, n_free))
+
+    def lm(u, a):
+        sol = optx.least_squares(F._residual_fn, optx.LevenbergMarquardt(rtol=1e-6, atol=1e-8),
+                                 u, a, max_steps=40, throw=False)
+        return sol.value, sol.stats["num_steps"]
+
+    one_lm, many_lm = eqx.filter_jit(lm), eqx.filter_jit(eqx.filter_vmap(lm))
+    many_jac = eqx.filter_jit(eqx.filter_vmap(jax.jacfwd(F._residual_fn)))
+
+    def best(fn, reps=3):
+        jax.block_until_ready(fn())
+        ts = []
+        for _ in range(reps):
+            t0 = time.perf_counter()
+            jax.block_until_ready(fn())
+            ts.append(time.perf_counter() - t0)
+        return min(ts)
+
+    j1 = best(lambda: [F._jacobian_jit(u0, a) for a in args])
+    jk = best(lambda: many_jac(U0, stacked))
+    s1 = best(lambda: [one_lm(u0, a) for a in args], reps=2)
+    sk = best(lambda: many_lm(U0, stacked), reps=2)
+    singles = [one_lm(u0, a) for a in args]
+    batched = many_lm(U0, stacked)
+    diff = max(float(jnp.abs(batched[0][i] - singles[i][0]).max()) for i in range(k))
+    steps = [int(x[1]) for x in singles]
+    print(f"[batching] {k} cohort subjects (12 legs each), padded to one slot shape (buffer "
+          f"{nb}, {nc} contacts; padding changes the residuals by {same:.1e}); one XLA thread")
+    print(f"  twin Jacobian of the residuals: {k} subjects one at a time {j1 * 1e3:.0f} ms, in "
+          f"one vmap-ped call {jk * 1e3:.0f} ms: batching {j1 / jk:.2f}x")
+    print(f"  Levenberg-Marquardt at T = {T:g}: one at a time {s1:.1f} s ({steps} steps), "
+          f"batched {sk:.1f} s (lockstep: {max(steps)} steps for all): batching {s1 / sk:.2f}x;"
+          f" fitted u equal to {diff:.1e}")
+
+
 SECTIONS = {"pipeline": bench_pipeline, "command": bench_command, "memory": bench_memory,
             "twin": bench_twin, "fit": bench_fit,
-            "cohort": bench_cohort}
+            "cohort": bench_cohort, "batching": bench_batching}
+#: run by ``make bench`` without arguments (batching runs inside cohort, one thread)
+DEFAULT = ("pipeline", "command", "memory", "twin", "fit", "cohort")
 
 
 def main(argv: list[str]) -> None:
-    names = argv or list(SECTIONS)
+    names = argv or list(DEFAULT)
     for name in names:
         SECTIONS[name]()
 

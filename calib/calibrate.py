@@ -49,7 +49,7 @@ from .batch import Batch, LegKey, batch_outputs, build_batch, round_up
 from .fit import FitProblem, FitResult, Param, logit_bounded, solve, with_init
 from .objectives import OBJECTIVES, Targets, empty_targets
 
-__all__ = ["CalibrationSpec", "LegInput", "Calibrated", "calibrate", "to_calibration",
+__all__ = ["CalibrationSpec", "LegInput", "Calibrated", "calibrate", "initial_problem", "to_calibration",
            "parse_objectives"]
 
 HARD_T = 1e-6
@@ -343,29 +343,57 @@ def _hard_lengths(batch: Batch, values, index, length: str):
     return [arr[i][mask[i]] for i in range(batch.n_legs)]
 
 
-def calibrate(study: Study | tuple[Trial, ...], spec: CalibrationSpec) -> Calibrated:
-    """Fit the study; see the module docstring."""
-    trials = study.trials if isinstance(study, Study) else tuple(study)
+@dataclass(frozen=True)
+class _Setup:
+    legs: list[LegInput]
+    params: list[Param]
+    index: np.ndarray
+    notes: list[str]
+    values: np.ndarray
+    n_buffer: int
+    n_contacts: int
+    rate_index: np.ndarray
+    batch: Batch
+    problem: FitProblem
+
+
+def initial_problem(trials: tuple[Trial, ...], spec: CalibrationSpec, *,
+                    n_buffer: int | None = None, n_contacts: int | None = None) -> _Setup:
+    """The first fit problem of :func:`calibrate`: parameters at their starts, the twin's
+    structure built by the runtime there, and the objectives' targets. ``n_buffer`` and
+    ``n_contacts`` default to the study's own (longest leg, most contacts); larger ones
+    pad with masks (the numbers do not change)."""
     legs = _legs(trials)
     if not legs:
         raise FitError("the study has no leg recordings to fit")
     params, index, notes = _make_params(legs, spec)
     values = np.array([p.init for p in params])
     n_max = max(leg.recording.n_samples for leg in legs)
-    n_buffer = round_up(n_max, 512)
     counts = [process_leg(leg.recording.acc_m_s2, leg.recording.gyr_rad_s, leg.fs_start_hz,
                           _leg_params(spec, values[index[i]])).contacts.size
               for i, leg in enumerate(legs)]
-    n_contacts = round_up(max(counts) + 4, 8)
     if sum(max(c - 1, 0) for c in counts) < 2:
         raise FitError("too few strides to fit: the runtime finds fewer than two strides in "
                        "the whole study")
+    n_buffer = max(round_up(n_max, 512), n_buffer or 0)
+    n_contacts = max(round_up(max(counts) + 4, 8), n_contacts or 0)
     rate_index = np.unique(index[:, 1])
     batch = _build(legs, values, index, spec, n_buffer, n_contacts)
-    before = _hard_lengths(batch, values, index, spec.length)
     problem = FitProblem(tuple(params), index, batch, _targets(legs, values, index, batch, spec,
                                                                rate_index),
                          dict(spec.objectives), rate_index)
+    return _Setup(legs, params, index, notes, values, n_buffer, n_contacts, rate_index, batch,
+                  problem)
+
+
+def calibrate(study: Study | tuple[Trial, ...], spec: CalibrationSpec) -> Calibrated:
+    """Fit the study; see the module docstring."""
+    trials = study.trials if isinstance(study, Study) else tuple(study)
+    su = initial_problem(trials, spec)
+    legs, params, index, notes, values = su.legs, su.params, su.index, su.notes, su.values
+    n_buffer, n_contacts, rate_index, batch, problem = (su.n_buffer, su.n_contacts,
+                                                        su.rate_index, su.batch, su.problem)
+    before = _hard_lengths(batch, values, index, spec.length)
     temps = spec.temperatures or (0.05, 0.02, 0.005)
     result = None
     rounds = 0

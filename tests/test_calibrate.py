@@ -141,3 +141,23 @@ def test_logit_of_a_value_at_its_bound_is_finite():
 
     z = logit_bounded(np.array([0.05, 0.49, 5.0]), 0.05, 5.0)
     assert np.isfinite(z).all() and z[0] < z[1] < z[2]
+
+
+def test_padding_to_larger_slots_leaves_the_residuals_unchanged(sim):
+    """A subject padded to a cohort's fixed slots (longer buffer, more contact slots)
+    gives the same residuals as at its own shapes, at the start and away from it."""
+    from calib.calibrate import initial_problem
+    from calib.fit import residual_vector
+
+    spec = CalibrationSpec({"mocap": 1.0})
+    own = initial_problem(sim[1].trials, spec)
+    big = initial_problem(sim[1].trials, spec, n_buffer=own.n_buffer + 1024,
+                          n_contacts=own.n_contacts + 8)
+    assert big.batch.data.acc.shape[1] == own.n_buffer + 1024
+    n_free = int(own.problem.free.sum())
+    for u in (np.zeros(n_free), np.linspace(-0.3, 0.3, n_free)):
+        r0 = residual_vector(own.problem, u, 0.02)
+        r1 = residual_vector(big.problem, u, 0.02)
+        live0, live1 = r0[r0 != 0], r1[r1 != 0]
+        assert live0.size == live1.size > 10
+        np.testing.assert_allclose(live1, live0, rtol=0, atol=1e-12)
