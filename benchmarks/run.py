@@ -62,8 +62,12 @@ def long_recording(minutes: float, seed: int = 0):
         import pandas as pd
 
         df = pd.read_csv(SHARED / "ximu-gait-tracking" / "straightLine_CalInertialAndMag.csv")
-        block = np.hstack([df.iloc[int(6 * FS): int(26 * FS), 4:7].to_numpy() * 9.80665,
-                           np.deg2rad(df.iloc[int(6 * FS): int(26 * FS), 1:4].to_numpy())])
+        block = np.hstack(
+            [
+                df.iloc[int(6 * FS) : int(26 * FS), 4:7].to_numpy() * 9.80665,
+                np.deg2rad(df.iloc[int(6 * FS) : int(26 * FS), 1:4].to_numpy()),
+            ]
+        )
         reps = int(np.ceil(n_target / block.shape[0]))
         rec = np.tile(block, (reps, 1))[:n_target]
         return rec, rec.copy(), "real x-IMU straight walk (6-26 s), tiled"
@@ -103,13 +107,17 @@ def bench_pipeline():
                 ahrs.update_no_magnetometer(gyr_deg[k], acc_g[k])
 
         t = _best(fusion, repeat=3)
-        print(f"  imufusion AHRS loop alone (C, called per sample from Python): "
-              f"{m / t / 1e6:.2f} M samples/s")
+        print(
+            f"  imufusion AHRS loop alone (C, called per sample from Python): "
+            f"{m / t / 1e6:.2f} M samples/s"
+        )
     try:
         import gaitmap  # noqa: F401
     except ImportError:
-        print("  gaitmap trajectory pipeline: not installed here (not a dependency); "
-              "the issue quotes about 0.06 M samples/s")
+        print(
+            "  gaitmap trajectory pipeline: not installed here (not a dependency); "
+            "the issue quotes about 0.06 M samples/s"
+        )
 
 
 def _write_canonical(path: Path, block: np.ndarray) -> None:
@@ -133,20 +141,35 @@ def bench_command():
             best = np.inf
             for _ in range(4):
                 t0 = time.perf_counter()
-                subprocess.run([str(exe), "process", str(path), "--fs", str(FS), "--out",
-                                str(Path(tmp) / "s.csv"), "--force"], check=True,
-                               capture_output=True)
+                subprocess.run(
+                    [
+                        str(exe),
+                        "process",
+                        str(path),
+                        "--fs",
+                        str(FS),
+                        "--out",
+                        str(Path(tmp) / "s.csv"),
+                        "--force",
+                    ],
+                    check=True,
+                    capture_output=True,
+                )
                 best = min(best, time.perf_counter() - t0)
             mb = path.stat().st_size / 1e6
             path.unlink()
             ns.append(n)
             best_s.append(best)
-            print(f"[command] gaitcal process on {minutes} min ({n} samples, {mb:.0f} MB): "
-                  f"{best:.2f} s (best of 4)")
+            print(
+                f"[command] gaitcal process on {minutes} min ({n} samples, {mb:.0f} MB): "
+                f"{best:.2f} s (best of 4)"
+            )
         slope, start = np.polyfit(np.asarray(ns, float), np.asarray(best_s), 1)
-        print(f"[command] whole command, CSV parsing included, start-up excluded (slope of the "
-              f"best times against size, {len(ns)} sizes): {1 / slope / 1e6:.2f} M samples/s; "
-              f"start-up {start:.2f} s")
+        print(
+            f"[command] whole command, CSV parsing included, start-up excluded (slope of the "
+            f"best times against size, {len(ns)} sizes): {1 / slope / 1e6:.2f} M samples/s; "
+            f"start-up {start:.2f} s"
+        )
 
 
 def bench_memory():
@@ -161,8 +184,10 @@ def bench_memory():
     process_leg(acc, gyr, FS, LegParams())
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
-    print(f"[memory] one-hour recording, one leg ({acc.shape[0]} samples, raw arrays "
-          f"{raw / 1e6:.0f} MB): peak allocation {peak / 1e6:.0f} MB = {peak / raw:.1f} x raw")
+    print(
+        f"[memory] one-hour recording, one leg ({acc.shape[0]} samples, raw arrays "
+        f"{raw / 1e6:.0f} MB): peak allocation {peak / 1e6:.0f} MB = {peak / raw:.1f} x raw"
+    )
 
 
 def bench_twin():
@@ -175,16 +200,21 @@ def bench_twin():
 
     sim = simulate_study("paper", seed=0)  # 12 trials, 2 legs, shank
     p = LegParams()
-    legs = [(LegKey(t.subject, t.trial, side, t.leg(side).device), t.leg(side), 256.0, p)
-            for t in sim.study.trials for side in ("left", "right")]
+    legs = [
+        (LegKey(t.subject, t.trial, side, t.leg(side).device), t.leg(side), 256.0, p)
+        for t in sim.study.trials
+        for side in ("left", "right")
+    ]
     b = build_batch(legs)
     # the six parameters of the pair: threshold, rate and scale of each side
     x = jnp.asarray([p.stationary_threshold_m_s2] * 2 + [256.0] * 2 + [1.0] * 2)
     index = jnp.asarray([[0, 2, 4] if k.side == "left" else [1, 3, 5] for k in b.keys])
     n_strides = int(np.asarray(b.data.stride_mask).sum())
-    print(f"[twin] paper preset: {b.n_legs} legs, buffer {b.data.acc.shape[1]} samples, "
-          f"{n_strides} strides; Jacobian of every stride length (and endpoint) with respect "
-          "to the pair's 6 parameters, temperature 0.02 m/s^2")
+    print(
+        f"[twin] paper preset: {b.n_legs} legs, buffer {b.data.acc.shape[1]} samples, "
+        f"{n_strides} strides; Jacobian of every stride length (and endpoint) with respect "
+        "to the pair's 6 parameters, temperature 0.02 m/s^2"
+    )
     t0 = time.perf_counter()
     jax.block_until_ready(batch_jacobian(b.data, x, index, 0.02, b.settings))
     t_compile = time.perf_counter() - t0
@@ -194,9 +224,11 @@ def bench_twin():
         t0 = time.perf_counter()
         jax.block_until_ready(batch_jacobian(b.data, xk, index, 0.02, b.settings))
         times.append(time.perf_counter() - t0)
-    print(f"  compile + first call: {t_compile:.1f} s; per Jacobian after compilation: "
-          f"median {np.median(times) * 1e3:.0f} ms (min {min(times) * 1e3:.0f} ms); "
-          f"compiled versions: {batch_jacobian._cache_size()}")
+    print(
+        f"  compile + first call: {t_compile:.1f} s; per Jacobian after compilation: "
+        f"median {np.median(times) * 1e3:.0f} ms (min {min(times) * 1e3:.0f} ms); "
+        f"compiled versions: {batch_jacobian._cache_size()}"
+    )
     t0 = time.perf_counter()
     jax.block_until_ready(batch_outputs(b.data, x, index, 0.02, b.settings))
     t_c = time.perf_counter() - t0
@@ -263,8 +295,7 @@ def _runtime_cost_fn(problem, legs, spec):
     S = t.ref_mask.shape[1]
     horizontal = bool(t.horizontal)
     w = np.sqrt(problem.weights["mocap"])
-    fs_m, fs_sc, fs_ok = (np.asarray(a) for a in (t.fs_mocap_hz, t.fs_mocap_scale,
-                                                 t.fs_mocap_mask))
+    fs_m, fs_sc, fs_ok = (np.asarray(a) for a in (t.fs_mocap_hz, t.fs_mocap_scale, t.fs_mocap_mask))
 
     def values(u):
         shift = np.zeros_like(init)
@@ -276,8 +307,9 @@ def _runtime_cost_fn(problem, legs, spec):
         for i, leg in enumerate(legs):
             p = _leg_params(spec, vals[problem.index[i]])
             try:
-                s = process_leg(leg.recording.acc_m_s2, leg.recording.gyr_rad_s,
-                                p.fs_effective_hz, p).strides
+                s = process_leg(
+                    leg.recording.acc_m_s2, leg.recording.gyr_rad_s, p.fs_effective_hz, p
+                ).strides
             except InputError:
                 return 1e9
             k = min(s.n, S)
@@ -291,7 +323,6 @@ def _runtime_cost_fn(problem, legs, spec):
         return float(0.5 * r @ r)
 
     return cost, values
-
 
 
 #: Evaluations of the counting residual: (kind "f" or "J", cost 0.5|r|^2, temperature,
@@ -336,17 +367,20 @@ def _counting_residual_fn():
     @counted.defjvp
     def _(settings, primals, tangents):
         data, thetas, fs, targets, temperature, weights = primals
-        r, dr = jax.jvp(lambda th, f: inner(data, th, f, targets, temperature, settings,
-                                            weights), (thetas, fs), (tangents[1], tangents[2]))
+        r, dr = jax.jvp(
+            lambda th, f: inner(data, th, f, targets, temperature, settings, weights),
+            (thetas, fs),
+            (tangents[1], tangents[2]),
+        )
         jax.debug.callback(_event_j, 0.5 * r @ r, temperature)
         return r, dr
 
     def fn(u, args):
-        (data, targets, init, lo, hi, free_idx, index, rate_idx, temperature, settings,
-         weights) = args
+        (data, targets, init, lo, hi, free_idx, index, rate_idx, temperature, settings, weights) = (
+            args
+        )
         vals = F._values(init, lo, hi, free_idx, u)
-        return counted(data, vals[index], vals[rate_idx], targets, temperature, settings,
-                       weights)
+        return counted(data, vals[index], vals[rate_idx], targets, temperature, settings, weights)
 
     return fn
 
@@ -417,9 +451,18 @@ def _search(cost, x0, targets, method, budget, **kw):
 
     try:
         if method == "nm":
-            minimize(f, x0, method="Nelder-Mead", options=dict(
-                maxfev=budget, maxiter=budget, xatol=1e-12, fatol=1e-12,
-                initial_simplex=np.vstack([x0, x0 + kw["step"] * np.eye(x0.size)])))
+            minimize(
+                f,
+                x0,
+                method="Nelder-Mead",
+                options=dict(
+                    maxfev=budget,
+                    maxiter=budget,
+                    xatol=1e-12,
+                    fatol=1e-12,
+                    initial_simplex=np.vstack([x0, x0 + kw["step"] * np.eye(x0.size)]),
+                ),
+            )
         elif method == "tpe":
             import optuna
 
@@ -429,8 +472,12 @@ def _search(cost, x0, targets, method, budget, **kw):
             space = kw["space"]
 
             def objective(trial):
-                x = np.array([trial.suggest_float(f"p{i}", lo, hi, log=log)
-                              for i, (lo, hi, log) in enumerate(space)])
+                x = np.array(
+                    [
+                        trial.suggest_float(f"p{i}", lo, hi, log=log)
+                        for i, (lo, hi, log) in enumerate(space)
+                    ]
+                )
                 return f(x)
 
             study.optimize(objective, n_trials=budget)
@@ -438,8 +485,16 @@ def _search(cost, x0, targets, method, budget, **kw):
             rng = np.random.default_rng(0)
             f(x0)
             for _ in range(budget - 1):
-                f(np.array([np.exp(rng.uniform(np.log(lo), np.log(hi))) if log
-                            else rng.uniform(lo, hi) for lo, hi, log in kw["space"]]))
+                f(
+                    np.array(
+                        [
+                            np.exp(rng.uniform(np.log(lo), np.log(hi)))
+                            if log
+                            else rng.uniform(lo, hi)
+                            for lo, hi, log in kw["space"]
+                        ]
+                    )
+                )
     except _Reached:
         pass
     return state["hits"], state["n"], time.perf_counter() - t0, state["best"]
@@ -485,10 +540,12 @@ def bench_fit():
     n_free = int(problem.free.sum())
     u0 = np.zeros(n_free)
     n_strides = int(np.asarray(problem.batch.data.stride_mask).sum())
-    print(f"[fit] mocap objective, paper preset (seed 0), foot mount, 2 trials per subject: "
-          f"{problem.batch.n_legs} legs, {n_strides} strides, {n_free} free parameters "
-          f"(rate and scale of each device, a threshold per subject and leg); built in "
-          f"{time.perf_counter() - t0:.1f} s")
+    print(
+        f"[fit] mocap objective, paper preset (seed 0), foot mount, 2 trials per subject: "
+        f"{problem.batch.n_legs} legs, {n_strides} strides, {n_free} free parameters "
+        f"(rate and scale of each device, a threshold per subject and leg); built in "
+        f"{time.perf_counter() - t0:.1f} s"
+    )
     args = F._args(problem, T)
 
     # 1. gradient-based. (a) one Levenberg-Marquardt run at the final temperature from the
@@ -542,24 +599,47 @@ def bench_fit():
             h = _first_hit(events, t0_ev, m * target_twin, T)
             if h is not None:
                 hf, hj, ht = h
-                per[m] = (f"{hf} f + {hj} J", hf + 3 * hj, hf + ratio * hj, ht,
-                          ht + (cold_total - warm_total))
-        rows[(name, "twin")] = dict(per=per, total=(f"{nf} f + {nj} J", nf + 3 * nj,
-                                                    nf + ratio * nj, warm_total, cold_total),
-                                    final=final)
+                per[m] = (
+                    f"{hf} f + {hj} J",
+                    hf + 3 * hj,
+                    hf + ratio * hj,
+                    ht,
+                    ht + (cold_total - warm_total),
+                )
+        rows[(name, "twin")] = dict(
+            per=per,
+            total=(f"{nf} f + {nj} J", nf + 3 * nj, nf + ratio * nj, warm_total, cold_total),
+            final=final,
+        )
 
-    grad_row("LM solve (3 starts, anneal, SEs)", ev_solve, t0_solve, solve_warm, solve_cold,
-             target_twin)
+    grad_row(
+        "LM solve (3 starts, anneal, SEs)", ev_solve, t0_solve, solve_warm, solve_cold, target_twin
+    )
     grad_row("LM, one run at final T from start", ev_lm1, t0_lm1, lm1_warm, lm1_cold, lm1_cost)
 
     def search_row(name, where, hits, n_all, t_all, best, cold_extra, targets):
-        per = {m: (f"{hits[tg][0]} f", hits[tg][0], hits[tg][0], hits[tg][1] - cold_extra[0],
-                   hits[tg][1] - cold_extra[0] + cold_extra[1])
-               for m, tg in zip(tol, targets, strict=True) if tg in hits}
-        rows[(name, where)] = dict(per=per, total=(f"{n_all} f", n_all, n_all,
-                                                   t_all - cold_extra[0],
-                                                   t_all - cold_extra[0] + cold_extra[1]),
-                                   final=best)
+        per = {
+            m: (
+                f"{hits[tg][0]} f",
+                hits[tg][0],
+                hits[tg][0],
+                hits[tg][1] - cold_extra[0],
+                hits[tg][1] - cold_extra[0] + cold_extra[1],
+            )
+            for m, tg in zip(tol, targets, strict=True)
+            if tg in hits
+        }
+        rows[(name, where)] = dict(
+            per=per,
+            total=(
+                f"{n_all} f",
+                n_all,
+                n_all,
+                t_all - cold_extra[0],
+                t_all - cold_extra[0] + cold_extra[1],
+            ),
+            final=best,
+        )
 
     # 2. Nelder-Mead on the twin at the final temperature, through a fresh jit of the
     # production residual (its first call compiles: cold includes it, warm does not)
@@ -596,8 +676,9 @@ def bench_fit():
     rt0 = rt_cost(rt_values(u0))
     t_rt = float(np.median([_time(rt_cost, rt_values(u0)) for _ in range(5)]))
     tg_rt = [m * target_rt for m in tol]
-    hits, n_all, t_all, best = _search(lambda u: rt_cost(rt_values(u)), u0, tg_rt, "nm",
-                                       budget_nm, step=step)
+    hits, n_all, t_all, best = _search(
+        lambda u: rt_cost(rt_values(u)), u0, tg_rt, "nm", budget_nm, step=step
+    )
     search_row(nm_name, "runtime", hits, n_all, t_all, best, (0.0, runtime_first_s), tg_rt)
 
     # 3. Optuna TPE (random search without optuna) on the runtime over the values' ranges
@@ -620,23 +701,33 @@ def bench_fit():
     hits, n_all, t_all, best = _search(rt_cost_x, x0, tg_rt, how, budget_tpe, space=space)
     search_row(name, "runtime", hits, n_all, t_all, best, (0.0, runtime_first_s), tg_rt)
 
-    print(f"  one residual of the batch {t_f * 1e3:.0f} ms, one Jacobian ({n_free} columns) "
-          f"{t_j * 1e3:.0f} ms = {ratio:.1f} residuals timed (counted: 3 = 1 primal + 2 "
-          f"tangent passes per leg); one runtime cost (process_leg x {len(legs)}) "
-          f"{t_rt * 1e3:.0f} ms")
-    print(f"  cost 0.5|r|^2 at the start: twin (T={T:g}) {fr.cost_before:.1f}, runtime "
-          f"{rt0:.1f}; gradient fit (solve): twin {target_twin:.3f}, runtime at its values "
-          f"{target_rt:.3f}")
-    print(f"  solve: warm {solve_warm:.1f} s (counted copy {t_solve_counted:.1f} s), first "
-          f"call {solve_first:.1f} s after the LM loop was compiled (its cold below adds that "
-          f"compile, {lm_compile:.0f} s); one LM run: cold {lm1_cold:.1f} s, warm "
-          f"{lm1_warm:.1f} s. Times to a cost are host times of the counted warm runs (+ the "
-          f"compile for cold); the runtime's cold adds its first-call cost")
-    head = (f"  {'method':<38} {'where':<8} {'evaluations':>15} {'fwd eq':>7} {'timed':>6} "
-            f"{'warm s':>7} {'cold s':>7}")
+    print(
+        f"  one residual of the batch {t_f * 1e3:.0f} ms, one Jacobian ({n_free} columns) "
+        f"{t_j * 1e3:.0f} ms = {ratio:.1f} residuals timed (counted: 3 = 1 primal + 2 "
+        f"tangent passes per leg); one runtime cost (process_leg x {len(legs)}) "
+        f"{t_rt * 1e3:.0f} ms"
+    )
+    print(
+        f"  cost 0.5|r|^2 at the start: twin (T={T:g}) {fr.cost_before:.1f}, runtime "
+        f"{rt0:.1f}; gradient fit (solve): twin {target_twin:.3f}, runtime at its values "
+        f"{target_rt:.3f}"
+    )
+    print(
+        f"  solve: warm {solve_warm:.1f} s (counted copy {t_solve_counted:.1f} s), first "
+        f"call {solve_first:.1f} s after the LM loop was compiled (its cold below adds that "
+        f"compile, {lm_compile:.0f} s); one LM run: cold {lm1_cold:.1f} s, warm "
+        f"{lm1_warm:.1f} s. Times to a cost are host times of the counted warm runs (+ the "
+        f"compile for cold); the runtime's cold adds its first-call cost"
+    )
+    head = (
+        f"  {'method':<38} {'where':<8} {'evaluations':>15} {'fwd eq':>7} {'timed':>6} "
+        f"{'warm s':>7} {'cold s':>7}"
+    )
     for m in tol:
-        print(f"\n  to reach the gradient fit's cost + {(m - 1) * 100:g} % "
-              f"(twin {m * target_twin:.3f}, runtime {m * target_rt:.3f}):")
+        print(
+            f"\n  to reach the gradient fit's cost + {(m - 1) * 100:g} % "
+            f"(twin {m * target_twin:.3f}, runtime {m * target_rt:.3f}):"
+        )
         print(head + f" {'best cost':>10}")
         for (name, where), row in rows.items():
             got = row["per"].get(m)
@@ -645,14 +736,18 @@ def bench_fit():
                 ev = f"not in {ev}"
             else:
                 ev, c, tm, w, cold = got
-            print(f"  {name:<38} {where:<8} {ev:>15} {c:7.0f} {tm:6.0f} {w:7.1f} {cold:7.1f} "
-                  f"{row['final']:10.3f}")
+            print(
+                f"  {name:<38} {where:<8} {ev:>15} {c:7.0f} {tm:6.0f} {w:7.1f} {cold:7.1f} "
+                f"{row['final']:10.3f}"
+            )
     print("\n  whole runs (to convergence or budget):")
     print(head + f" {'best cost':>10}")
     for (name, where), row in rows.items():
         ev, c, tm, w, cold = row["total"]
-        print(f"  {name:<38} {where:<8} {ev:>15} {c:7.0f} {tm:6.0f} {w:7.1f} {cold:7.1f} "
-              f"{row['final']:10.3f}")
+        print(
+            f"  {name:<38} {where:<8} {ev:>15} {c:7.0f} {tm:6.0f} {w:7.1f} {cold:7.1f} "
+            f"{row['final']:10.3f}"
+        )
     print("\n  ratios at + 1 % (derivative-free / gradient; '>=' where it did not reach):")
     for gname in ("LM solve (3 starts, anneal, SEs)", "LM, one run at final T from start"):
         g = rows[(gname, "twin")]["per"].get(1.01)
@@ -664,16 +759,24 @@ def bench_fit():
             got = row["per"].get(1.01)
             _, c, tm, w, cold = got if got is not None else row["total"]
             ge = "" if got is not None else ">= "
-            print(f"  {name} ({where}) / {gname}: forward-pass equivalents {ge}{c / g[1]:.1f} x"
-                  f" (timed {ge}{tm / g[2]:.1f} x), warm wall {ge}{w / g[3]:.2f} x, cold wall "
-                  f"{ge}{cold / g[4]:.2f} x")
-    print(f"  Nelder-Mead on the twin, other initial simplex steps (evaluations to + 1 %, of "
-          f"a budget of {budget_nm}): " + "; ".join(
-              f"{st}: {h if h else 'not reached'}" + ("" if h else f" (best {b:.2f} in {n})")
-              for st, h, n, b in sweep))
-    print(f"  cold: the Levenberg-Marquardt loop compiles in {lm_compile:.0f} s, the twin "
-          f"residual alone in {compile_nm:.1f} s; the runtime's first call costs "
-          f"{runtime_first_s:.2f} s (numba's on-disk cache)")
+            print(
+                f"  {name} ({where}) / {gname}: forward-pass equivalents {ge}{c / g[1]:.1f} x"
+                f" (timed {ge}{tm / g[2]:.1f} x), warm wall {ge}{w / g[3]:.2f} x, cold wall "
+                f"{ge}{cold / g[4]:.2f} x"
+            )
+    print(
+        f"  Nelder-Mead on the twin, other initial simplex steps (evaluations to + 1 %, of "
+        f"a budget of {budget_nm}): "
+        + "; ".join(
+            f"{st}: {h if h else 'not reached'}" + ("" if h else f" (best {b:.2f} in {n})")
+            for st, h, n, b in sweep
+        )
+    )
+    print(
+        f"  cold: the Levenberg-Marquardt loop compiles in {lm_compile:.0f} s, the twin "
+        f"residual alone in {compile_nm:.1f} s; the runtime's first call costs "
+        f"{runtime_first_s:.2f} s (numba's on-disk cache)"
+    )
 
 
 # --- cohort: subjects per second, one and two workers; batching across subjects (issue 7)
@@ -704,26 +807,34 @@ def bench_cohort():
         sim = simulate_study("cohort", seed=11, n_subjects=n, n_trials=trials, mount="shank")
         manifest = write_sim_study(sim, tmp / "study")
         load = os.getloadavg()[0]
-        print(f"[cohort] {n} subjects x {trials} trials (shank, mocap objective, per-leg "
-              f"thresholds); {os.cpu_count()} CPUs, load average {load:.1f} at the start")
+        print(
+            f"[cohort] {n} subjects x {trials} trials (shank, mocap objective, per-leg "
+            f"thresholds); {os.cpu_count()} CPUs, load average {load:.1f} at the start"
+        )
         spec = CohortSpec({"mocap": 1.0}, zupt="pivot")
         t0 = time.perf_counter()
-        run_cohort(manifest, spec, tmp / "warm", workers=2, progress=False,
-                   jax_cache=str(cache))
-        print(f"  first pass (fills the compilation cache), 2 workers: "
-              f"{time.perf_counter() - t0:.0f} s")
+        run_cohort(manifest, spec, tmp / "warm", workers=2, progress=False, jax_cache=str(cache))
+        print(
+            f"  first pass (fills the compilation cache), 2 workers: "
+            f"{time.perf_counter() - t0:.0f} s"
+        )
         rate = {}
         for w in (1, 2):
             t0 = time.perf_counter()
-            table = run_cohort(manifest, spec, tmp / f"w{w}", workers=w, progress=False,
-                               jax_cache=str(cache))
+            table = run_cohort(
+                manifest, spec, tmp / f"w{w}", workers=w, progress=False, jax_cache=str(cache)
+            )
             wall = time.perf_counter() - t0
             rate[w] = n / wall
-            fit = [json.loads(p.read_text()).get("wall_s", np.nan)
-                   for p in (tmp / f"w{w}" / "subjects").glob("*.json")]
+            fit = [
+                json.loads(p.read_text()).get("wall_s", np.nan)
+                for p in (tmp / f"w{w}" / "subjects").glob("*.json")
+            ]
             ok = int(table.groupby("subject")["status"].first().eq("ok").sum())
-            print(f"  {w} worker(s): {wall:.0f} s for {n} subjects ({ok} fitted), "
-                  f"{rate[w]:.3f} subjects/s; per subject median {np.nanmedian(fit):.1f} s")
+            print(
+                f"  {w} worker(s): {wall:.0f} s for {n} subjects ({ok} fitted), "
+                f"{rate[w]:.3f} subjects/s; per subject median {np.nanmedian(fit):.1f} s"
+            )
         print(f"  two workers / one worker: {rate[2] / rate[1]:.2f}x (goal 1.7x)")
         eta = 200 / rate[2]
         tag = "" if n >= 200 else f" (extrapolated from {n} subjects)"
@@ -734,8 +845,11 @@ def bench_cohort():
         # batching across subjects: in a process of its own with one XLA thread, as a worker
         from calib.cohort import worker_env
 
-        subprocess.run([sys.executable, __file__, "batching"], check=True,
-                       env={**os.environ, **worker_env(None)})
+        subprocess.run(
+            [sys.executable, __file__, "batching"],
+            check=True,
+            env={**os.environ, **worker_env(None)},
+        )
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
@@ -764,8 +878,10 @@ def bench_batching():
     subjects = sim.study.subjects
     own = [initial_problem(sim.study.by_subject(s), spec) for s in subjects]
     nb, nc = max(o.n_buffer for o in own), max(o.n_contacts for o in own)
-    pad = [initial_problem(sim.study.by_subject(s), spec, n_buffer=nb, n_contacts=nc).problem
-           for s in subjects]
+    pad = [
+        initial_problem(sim.study.by_subject(s), spec, n_buffer=nb, n_contacts=nc).problem
+        for s in subjects
+    ]
     T = F.DEFAULT_TEMPERATURES[0]
     n_free = int(pad[0].free.sum())
     u0 = jnp.zeros(n_free)
@@ -774,16 +890,24 @@ def bench_batching():
         r = F.residual_vector(problem, u0, T)
         return r[r != 0]
 
-    same = max(float(np.abs(live(o.problem) - live(p)).max())
-               for o, p in zip(own, pad, strict=True))
+    same = max(
+        float(np.abs(live(o.problem) - live(p)).max()) for o, p in zip(own, pad, strict=True)
+    )
     args = [F._args(p, T) for p in pad]
     stacked = jax.tree_util.tree_map(
-        lambda *xs: jnp.stack(xs) if isinstance(xs[0], jax.Array) else xs[0], *args)
+        lambda *xs: jnp.stack(xs) if isinstance(xs[0], jax.Array) else xs[0], *args
+    )
     U0 = jnp.zeros((k, n_free))
 
     def lm(u, a):
-        sol = optx.least_squares(F._residual_fn, optx.LevenbergMarquardt(rtol=1e-6, atol=1e-8),
-                                 u, a, max_steps=40, throw=False)
+        sol = optx.least_squares(
+            F._residual_fn,
+            optx.LevenbergMarquardt(rtol=1e-6, atol=1e-8),
+            u,
+            a,
+            max_steps=40,
+            throw=False,
+        )
         return sol.value, sol.stats["num_steps"]
 
     one_lm, many_lm = eqx.filter_jit(lm), eqx.filter_jit(eqx.filter_vmap(lm))
@@ -806,18 +930,30 @@ def bench_batching():
     batched = many_lm(U0, stacked)
     diff = max(float(jnp.abs(batched[0][i] - singles[i][0]).max()) for i in range(k))
     steps = [int(x[1]) for x in singles]
-    print(f"[batching] {k} cohort subjects (12 legs each), padded to one slot shape (buffer "
-          f"{nb}, {nc} contacts; padding changes the residuals by {same:.1e}); one XLA thread")
-    print(f"  twin Jacobian of the residuals: {k} subjects one at a time {j1 * 1e3:.0f} ms, in "
-          f"one vmap-ped call {jk * 1e3:.0f} ms: batching {j1 / jk:.2f}x")
-    print(f"  Levenberg-Marquardt at T = {T:g}: one at a time {s1:.1f} s ({steps} steps), "
-          f"batched {sk:.1f} s (lockstep: {max(steps)} steps for all): batching {s1 / sk:.2f}x;"
-          f" fitted u equal to {diff:.1e}")
+    print(
+        f"[batching] {k} cohort subjects (12 legs each), padded to one slot shape (buffer "
+        f"{nb}, {nc} contacts; padding changes the residuals by {same:.1e}); one XLA thread"
+    )
+    print(
+        f"  twin Jacobian of the residuals: {k} subjects one at a time {j1 * 1e3:.0f} ms, in "
+        f"one vmap-ped call {jk * 1e3:.0f} ms: batching {j1 / jk:.2f}x"
+    )
+    print(
+        f"  Levenberg-Marquardt at T = {T:g}: one at a time {s1:.1f} s ({steps} steps), "
+        f"batched {sk:.1f} s (lockstep: {max(steps)} steps for all): batching {s1 / sk:.2f}x;"
+        f" fitted u equal to {diff:.1e}"
+    )
 
 
-SECTIONS = {"pipeline": bench_pipeline, "command": bench_command, "memory": bench_memory,
-            "twin": bench_twin, "fit": bench_fit,
-            "cohort": bench_cohort, "batching": bench_batching}
+SECTIONS = {
+    "pipeline": bench_pipeline,
+    "command": bench_command,
+    "memory": bench_memory,
+    "twin": bench_twin,
+    "fit": bench_fit,
+    "cohort": bench_cohort,
+    "batching": bench_batching,
+}
 #: run by ``make bench`` without arguments (batching runs inside cohort, one thread)
 DEFAULT = ("pipeline", "command", "memory", "twin", "fit", "cohort")
 

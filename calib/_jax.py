@@ -19,8 +19,9 @@ def _scan(alpha, u, reverse: bool):
         y = a * y + x
         return y, y
 
-    _, y = jax.lax.scan(step, jnp.zeros(u.shape[1:], u.dtype), (alpha, u), reverse=reverse,
-                        unroll=8)
+    _, y = jax.lax.scan(
+        step, jnp.zeros(u.shape[1:], u.dtype), (alpha, u), reverse=reverse, unroll=8
+    )
     return y
 
 

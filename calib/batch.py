@@ -78,8 +78,10 @@ def build_batch(
     if n_contacts is None:
         k = max(process_leg(r.acc_m_s2, r.gyr_rad_s, fs, p).contacts.size for _, r, fs, p in legs)
         n_contacts = max(2, round_up(k, 8))
-    data = [build_leg(r.acc_m_s2, r.gyr_rad_s, fs, p, n_buffer=N, n_contacts=n_contacts)
-            for _, r, fs, p in legs]
+    data = [
+        build_leg(r.acc_m_s2, r.gyr_rad_s, fs, p, n_buffer=N, n_contacts=n_contacts)
+        for _, r, fs, p in legs
+    ]
     keys = [k for k, _, _, _ in legs]
     fs_build = [fs for _, _, fs, _ in legs]
     if n_slots is not None and n_slots > len(data):

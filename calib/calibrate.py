@@ -49,8 +49,15 @@ from .batch import Batch, LegKey, batch_outputs, build_batch, round_up
 from .fit import FitProblem, FitResult, Param, logit_bounded, solve, with_init
 from .objectives import OBJECTIVES, Targets, empty_targets
 
-__all__ = ["CalibrationSpec", "LegInput", "Calibrated", "calibrate", "initial_problem", "to_calibration",
-           "parse_objectives"]
+__all__ = [
+    "CalibrationSpec",
+    "LegInput",
+    "Calibrated",
+    "calibrate",
+    "initial_problem",
+    "to_calibration",
+    "parse_objectives",
+]
 
 HARD_T = 1e-6
 
@@ -61,8 +68,10 @@ def parse_objectives(items: list[str]) -> dict[str, float]:
     for item in items:
         name, _, w = item.partition(":")
         if name not in OBJECTIVES:
-            raise InputError(f"--objective {item!r}: unknown objective {name!r}; choose from "
-                             f"{', '.join(OBJECTIVES)} (NAME or NAME:WEIGHT)")
+            raise InputError(
+                f"--objective {item!r}: unknown objective {name!r}; choose from "
+                f"{', '.join(OBJECTIVES)} (NAME or NAME:WEIGHT)"
+            )
         try:
             weight = float(w) if w else 1.0
         except ValueError:
@@ -118,7 +127,8 @@ def _legs(trials: tuple[Trial, ...]) -> list[LegInput]:
             if not rec.device:
                 raise InputError(
                     f"{trial.subject}/{trial.trial} {rec.side}: the recording names no device;"
-                    " add a device column to the manifest (device values belong to a device)")
+                    " add a device column to the manifest (device values belong to a device)"
+                )
             fs, source = resolve_rate(rec, LegParams())
             fs_ts = None
             if rec.time_s is not None:
@@ -150,53 +160,99 @@ def _make_params(legs: list[LegInput], spec: CalibrationSpec):
                     raise InputError(f"--anchor {anchor}: no device was worn on the {anchor} leg")
                 anchor = cands[0]
             elif anchor not in devices:
-                raise InputError(f"--anchor {anchor!r}: not a device of this study "
-                                 f"({', '.join(devices)})")
+                raise InputError(
+                    f"--anchor {anchor!r}: not a device of this study ({', '.join(devices)})"
+                )
         else:
             left = [d for d, (s, _) in devices.items() if s == "left"]
             anchor = left[0] if left else next(iter(devices))
-        notes.append(f"absolute scale is not determined by {', '.join(sorted(obj))}: device "
-                     f"{anchor} is the anchor (scale 1); the others are relative to it")
+        notes.append(
+            f"absolute scale is not determined by {', '.join(sorted(obj))}: device "
+            f"{anchor} is the anchor (scale 1); the others are relative to it"
+        )
     params: list[Param] = []
     pidx: dict[tuple, int] = {}
     for d, (side, fs0) in devices.items():
-        nominal = next(leg.recording.fs_nominal_hz or leg.fs_start_hz for leg in legs
-                       if leg.recording.device == d)
+        nominal = next(
+            leg.recording.fs_nominal_hz or leg.fs_start_hz
+            for leg in legs
+            if leg.recording.device == d
+        )
         pidx[("fs", d)] = len(params)
-        params.append(Param("fs", d, side, fs0, free=fit_fs, nominal=nominal, reason=None if fit_fs
-                            else f"not determined by {', '.join(sorted(obj))}: kept at the "
-                                 "starting rate (time stamps, else nominal)"))
+        params.append(
+            Param(
+                "fs",
+                d,
+                side,
+                fs0,
+                free=fit_fs,
+                nominal=nominal,
+                reason=None
+                if fit_fs
+                else f"not determined by {', '.join(sorted(obj))}: kept at the "
+                "starting rate (time stamps, else nominal)",
+            )
+        )
         pidx[("scale", d)] = len(params)
         free = fit_scale and d != anchor
         reason = None
         if not fit_scale:
-            reason = (f"not determined by {', '.join(sorted(obj))}: absolute scale needs the "
-                      "mocap or distance objective")
+            reason = (
+                f"not determined by {', '.join(sorted(obj))}: absolute scale needs the "
+                "mocap or distance objective"
+            )
         elif d == anchor:
-            reason = ("anchored: reference device (the equal-endpoint constraint fixes only "
-                      "the left/right ratio)")
+            reason = (
+                "anchored: reference device (the equal-endpoint constraint fixes only "
+                "the left/right ratio)"
+            )
         params.append(Param("scale", d, side, 1.0, free=free, reason=reason))
     for leg in legs:
         key = (leg.trial.subject, "both" if spec.shared_threshold else leg.recording.side)
         if ("thr",) + key not in pidx:
             pidx[("thr",) + key] = len(params)
-            params.append(Param("threshold", key[0], key[1], spec.base.stationary_threshold_m_s2,
-                                free=fit_thr, reason=None if fit_thr else
-                                f"not determined by {', '.join(sorted(obj))}: kept at the start"))
-    index = np.array([[pidx[("thr", leg.trial.subject,
-                             "both" if spec.shared_threshold else leg.recording.side)],
-                       pidx[("fs", leg.recording.device)], pidx[("scale", leg.recording.device)]]
-                      for leg in legs])
+            params.append(
+                Param(
+                    "threshold",
+                    key[0],
+                    key[1],
+                    spec.base.stationary_threshold_m_s2,
+                    free=fit_thr,
+                    reason=None
+                    if fit_thr
+                    else f"not determined by {', '.join(sorted(obj))}: kept at the start",
+                )
+            )
+    index = np.array(
+        [
+            [
+                pidx[
+                    (
+                        "thr",
+                        leg.trial.subject,
+                        "both" if spec.shared_threshold else leg.recording.side,
+                    )
+                ],
+                pidx[("fs", leg.recording.device)],
+                pidx[("scale", leg.recording.device)],
+            ]
+            for leg in legs
+        ]
+    )
     return params, index, notes
 
 
 def _leg_params(spec: CalibrationSpec, theta) -> LegParams:
-    return spec.base.replace(stationary_threshold_m_s2=float(theta[0]),
-                             fs_effective_hz=float(theta[1]), scale=float(theta[2]))
+    return spec.base.replace(
+        stationary_threshold_m_s2=float(theta[0]),
+        fs_effective_hz=float(theta[1]),
+        scale=float(theta[2]),
+    )
 
 
-def _targets(legs, values, index, batch: Batch, spec: CalibrationSpec, rate_index,
-             check_offset: bool = True) -> Targets:
+def _targets(
+    legs, values, index, batch: Batch, spec: CalibrationSpec, rate_index, check_offset: bool = True
+) -> Targets:
     L = batch.n_legs
     S = int(batch.data.stride_mask.shape[1])
     t = empty_targets(L, S, n_pairs=max(1, L), n_rates=max(1, len(rate_index)))
@@ -210,14 +266,15 @@ def _targets(legs, values, index, batch: Batch, spec: CalibrationSpec, rate_inde
         by_trial: dict[tuple, dict[str, int]] = {}
         for i, leg in enumerate(legs):
             by_trial.setdefault((leg.trial.subject, leg.trial.trial), {})[leg.recording.side] = i
-        for (s, tr), sides in by_trial.items():
+        for sides in by_trial.values():
             trial = legs[next(iter(sides.values()))].trial
             if set(sides) == {"left", "right"} and not trial.loop:
                 pl[k], pr[k], pm[k] = sides["left"], sides["right"], True
                 k += 1
         if k == 0:
-            raise FitError("the endpoint objective needs straight trials with both legs; "
-                           "this study has none")
+            raise FitError(
+                "the endpoint objective needs straight trials with both legs; this study has none"
+            )
         t = t._replace(pair_left=pl, pair_right=pr, pair_mask=pm)
     if "loop" in obj:
         lm = np.array([leg.trial.loop for leg in legs])
@@ -228,14 +285,19 @@ def _targets(legs, values, index, batch: Batch, spec: CalibrationSpec, rate_inde
         dm = np.array([leg.trial.walkway_length_m is not None for leg in legs])
         if not dm.any():
             raise FitError("the distance objective needs walkway_length_m in the manifest")
-        t = t._replace(distance_m=np.array([leg.trial.walkway_length_m or 0.0 for leg in legs]),
-                       distance_mask=dm)
+        t = t._replace(
+            distance_m=np.array([leg.trial.walkway_length_m or 0.0 for leg in legs]),
+            distance_mask=dm,
+        )
     if "timestamps" in obj:
         fs_ts = np.ones(len(rate_index))
         mask = np.zeros(len(rate_index), bool)
         for j, p in enumerate(rate_index):
-            got = [leg.fs_timestamps_hz for leg, row in zip(legs, index, strict=True)
-                   if row[1] == p and leg.fs_timestamps_hz is not None]
+            got = [
+                leg.fs_timestamps_hz
+                for leg, row in zip(legs, index, strict=True)
+                if row[1] == p and leg.fs_timestamps_hz is not None
+            ]
             if got:
                 fs_ts[j], mask[j] = float(np.mean(got)), True
         if not mask.any():
@@ -249,8 +311,9 @@ def _targets(legs, values, index, batch: Batch, spec: CalibrationSpec, rate_inde
 _SEGMENTATION_ERRORS = [0]
 
 
-def _mocap_targets(t: Targets, legs, values, index, spec: CalibrationSpec,
-                   rate_index, check_offset: bool = True) -> Targets:
+def _mocap_targets(
+    t: Targets, legs, values, index, spec: CalibrationSpec, rate_index, check_offset: bool = True
+) -> Targets:
     """Reference lengths and mocap-event durations per IMU stride, and each device's rate
     on the mocap clock (:mod:`pipeline.agreement`).
 
@@ -278,13 +341,17 @@ def _mocap_targets(t: Targets, legs, values, index, spec: CalibrationSpec,
         for i in idxs:
             leg = legs[i]
             p = _leg_params(spec, values[index[i]])
-            res = process_leg(leg.recording.acc_m_s2, leg.recording.gyr_rad_s,
-                              p.fs_effective_hz, p)
-            runs[leg.recording.side] = (i, LegRun(leg.recording, p, p.fs_effective_hz,
-                                                  "calibration", res))
+            res = process_leg(leg.recording.acc_m_s2, leg.recording.gyr_rad_s, p.fs_effective_hz, p)
+            runs[leg.recording.side] = (
+                i,
+                LegRun(leg.recording, p, p.fs_effective_hz, "calibration", res),
+            )
         # clock="xcorr": the reference must not depend on the rate being fitted
-        matches = match_trial(TrialRun(trial, {s: r for s, (_, r) in runs.items()}),
-                              clock="xcorr", check_offset=check_offset)
+        matches = match_trial(
+            TrialRun(trial, {s: r for s, (_, r) in runs.items()}),
+            clock="xcorr",
+            check_offset=check_offset,
+        )
         for side, m in matches.items():
             link = trial.mocap_links[side]
             # the match's own clock: the rate fitted by cross-correlation at the manifest's
@@ -307,8 +374,10 @@ def _mocap_targets(t: Targets, legs, values, index, spec: CalibrationSpec,
             dmask[i, :k] = dok
             n_ref += int(ok.sum())
     if n_ref == 0:
-        raise FitError("the mocap objective found no stride captured in full by the mocap; "
-                       "check the mocap files, markers and offsets in the manifest")
+        raise FitError(
+            "the mocap objective found no stride captured in full by the mocap; "
+            "check the mocap files, markers and offsets in the manifest"
+        )
     fs_m = np.ones(len(rate_index))
     fs_sc = np.full(len(rate_index), 1.0)
     fs_ok = np.zeros(len(rate_index), bool)
@@ -320,15 +389,27 @@ def _mocap_targets(t: Targets, legs, values, index, spec: CalibrationSpec,
             sd = got.std(ddof=1) / got.mean() if got.size > 1 else 1e-4 * np.sqrt(got.size)
             fs_sc[j] = max(sd / np.sqrt(got.size), 1e-5)
             fs_ok[j] = True
-    return t._replace(ref_length_m=ref, ref_mask=rmask, ref_duration_s=dur, duration_mask=dmask,
-                      fs_mocap_hz=fs_m, fs_mocap_scale=fs_sc, fs_mocap_mask=fs_ok)
+    return t._replace(
+        ref_length_m=ref,
+        ref_mask=rmask,
+        ref_duration_s=dur,
+        duration_mask=dmask,
+        fs_mocap_hz=fs_m,
+        fs_mocap_scale=fs_sc,
+        fs_mocap_mask=fs_ok,
+    )
 
 
 def _build(legs, values, index, spec, n_buffer, n_contacts) -> Batch:
-    entries = [(LegKey(leg.trial.subject, leg.trial.trial, leg.recording.side,
-                       leg.recording.device), leg.recording, float(values[index[i]][1]),
-                _leg_params(spec, values[index[i]]))
-               for i, leg in enumerate(legs)]
+    entries = [
+        (
+            LegKey(leg.trial.subject, leg.trial.trial, leg.recording.side, leg.recording.device),
+            leg.recording,
+            float(values[index[i]][1]),
+            _leg_params(spec, values[index[i]]),
+        )
+        for i, leg in enumerate(legs)
+    ]
     try:
         return build_batch(entries, n_buffer=n_buffer, n_contacts=n_contacts)
     except InputError as exc:
@@ -336,8 +417,7 @@ def _build(legs, values, index, spec, n_buffer, n_contacts) -> Batch:
 
 
 def _hard_lengths(batch: Batch, values, index, length: str):
-    out = batch_outputs(batch.data, jnp.asarray(values), jnp.asarray(index), HARD_T,
-                        batch.settings)
+    out = batch_outputs(batch.data, jnp.asarray(values), jnp.asarray(index), HARD_T, batch.settings)
     arr = np.asarray(out.length_horizontal_m if length == "horizontal" else out.length_m)
     mask = np.asarray(batch.data.stride_mask)
     return [arr[i][mask[i]] for i in range(batch.n_legs)]
@@ -357,8 +437,13 @@ class _Setup:
     problem: FitProblem
 
 
-def initial_problem(trials: tuple[Trial, ...], spec: CalibrationSpec, *,
-                    n_buffer: int | None = None, n_contacts: int | None = None) -> _Setup:
+def initial_problem(
+    trials: tuple[Trial, ...],
+    spec: CalibrationSpec,
+    *,
+    n_buffer: int | None = None,
+    n_contacts: int | None = None,
+) -> _Setup:
     """The first fit problem of :func:`calibrate`: parameters at their starts, the twin's
     structure built by the runtime there, and the objectives' targets. ``n_buffer`` and
     ``n_contacts`` default to the study's own (longest leg, most contacts); larger ones
@@ -369,21 +454,34 @@ def initial_problem(trials: tuple[Trial, ...], spec: CalibrationSpec, *,
     params, index, notes = _make_params(legs, spec)
     values = np.array([p.init for p in params])
     n_max = max(leg.recording.n_samples for leg in legs)
-    counts = [process_leg(leg.recording.acc_m_s2, leg.recording.gyr_rad_s, leg.fs_start_hz,
-                          _leg_params(spec, values[index[i]])).contacts.size
-              for i, leg in enumerate(legs)]
+    counts = [
+        process_leg(
+            leg.recording.acc_m_s2,
+            leg.recording.gyr_rad_s,
+            leg.fs_start_hz,
+            _leg_params(spec, values[index[i]]),
+        ).contacts.size
+        for i, leg in enumerate(legs)
+    ]
     if sum(max(c - 1, 0) for c in counts) < 2:
-        raise FitError("too few strides to fit: the runtime finds fewer than two strides in "
-                       "the whole study")
+        raise FitError(
+            "too few strides to fit: the runtime finds fewer than two strides in the whole study"
+        )
     n_buffer = max(round_up(n_max, 512), n_buffer or 0)
     n_contacts = max(round_up(max(counts) + 4, 8), n_contacts or 0)
     rate_index = np.unique(index[:, 1])
     batch = _build(legs, values, index, spec, n_buffer, n_contacts)
-    problem = FitProblem(tuple(params), index, batch, _targets(legs, values, index, batch, spec,
-                                                               rate_index),
-                         dict(spec.objectives), rate_index)
-    return _Setup(legs, params, index, notes, values, n_buffer, n_contacts, rate_index, batch,
-                  problem)
+    problem = FitProblem(
+        tuple(params),
+        index,
+        batch,
+        _targets(legs, values, index, batch, spec, rate_index),
+        dict(spec.objectives),
+        rate_index,
+    )
+    return _Setup(
+        legs, params, index, notes, values, n_buffer, n_contacts, rate_index, batch, problem
+    )
 
 
 def calibrate(study: Study | tuple[Trial, ...], spec: CalibrationSpec) -> Calibrated:
@@ -391,8 +489,13 @@ def calibrate(study: Study | tuple[Trial, ...], spec: CalibrationSpec) -> Calibr
     trials = study.trials if isinstance(study, Study) else tuple(study)
     su = initial_problem(trials, spec)
     legs, params, index, notes, values = su.legs, su.params, su.index, su.notes, su.values
-    n_buffer, n_contacts, rate_index, batch, problem = (su.n_buffer, su.n_contacts,
-                                                        su.rate_index, su.batch, su.problem)
+    n_buffer, n_contacts, rate_index, batch, problem = (
+        su.n_buffer,
+        su.n_contacts,
+        su.rate_index,
+        su.batch,
+        su.problem,
+    )
     before = _hard_lengths(batch, values, index, spec.length)
     temps = spec.temperatures or (0.05, 0.02, 0.005)
     result = None
@@ -410,14 +513,16 @@ def calibrate(study: Study | tuple[Trial, ...], spec: CalibrationSpec) -> Calibr
         is_thr = np.array([p.kind == "threshold" for p in problem.params])
         keep_thr = np.where(is_thr, start, fitted.values)
         candidates = [(fitted.values, "full"), (keep_thr, "thresholds kept")]
-        candidates += [(_between(problem, start, fitted.values, 0.5 ** h), f"{0.5 ** h:g}")
-                       for h in range(1, 4)]
+        candidates += [
+            (_between(problem, start, fitted.values, 0.5**h), f"{0.5**h:g}") for h in range(1, 4)
+        ]
         accepted = None
         for trial_values, how in candidates:
             try:
                 b_new = _build(legs, trial_values, index, spec, n_buffer, n_contacts)
-                t_new = _targets(legs, trial_values, index, b_new, spec, rate_index,
-                                 check_offset=False)  # checked on the first build
+                t_new = _targets(
+                    legs, trial_values, index, b_new, spec, rate_index, check_offset=False
+                )  # checked on the first build
             except FitError:
                 continue
             seg_new = _SEGMENTATION_ERRORS[0]
@@ -428,8 +533,10 @@ def calibrate(study: Study | tuple[Trial, ...], spec: CalibrationSpec) -> Calibr
                 seg_prev = seg_new
                 break
         if accepted is None:
-            notes.append(f"round {rounds}: no step lowered the cost on the rebuilt structure;"
-                         " kept the previous values")
+            notes.append(
+                f"round {rounds}: no step lowered the cost on the rebuilt structure;"
+                " kept the previous values"
+            )
             if result is None:
                 result = replace(fitted, values=start)
             break
@@ -437,15 +544,29 @@ def calibrate(study: Study | tuple[Trial, ...], spec: CalibrationSpec) -> Calibr
         result = fitted if how == "full" else replace(fitted, values=values)
         if how == "thresholds kept":
             # the thresholds the fit wanted break the runtime's contacts: hold them
-            problem = replace(problem, params=tuple(
-                replace(p, free=False, reason="held: moving it further breaks the runtime's "
-                        "contact detection (strides no longer match the mocap)")
-                if p.kind == "threshold" else p for p in problem.params))
-            notes.append(f"round {rounds}: the fitted thresholds change the runtime's contacts"
-                         " so that strides no longer match the mocap; thresholds held")
+            problem = replace(
+                problem,
+                params=tuple(
+                    replace(
+                        p,
+                        free=False,
+                        reason="held: moving it further breaks the runtime's "
+                        "contact detection (strides no longer match the mocap)",
+                    )
+                    if p.kind == "threshold"
+                    else p
+                    for p in problem.params
+                ),
+            )
+            notes.append(
+                f"round {rounds}: the fitted thresholds change the runtime's contacts"
+                " so that strides no longer match the mocap; thresholds held"
+            )
         elif how != "full":
-            notes.append(f"round {rounds}: step shortened to {how} of the fit so that the "
-                         "runtime's contacts stay valid")
+            notes.append(
+                f"round {rounds}: step shortened to {how} of the fit so that the "
+                "runtime's contacts stay valid"
+            )
         contacts = np.asarray(batch.data.contacts)
         if np.array_equal(contacts, contacts_prev):
             break
@@ -463,8 +584,17 @@ def calibrate(study: Study | tuple[Trial, ...], spec: CalibrationSpec) -> Calibr
         elif ref.size != lengths[i].size:
             parity = float("inf")
     _check_bounds(result, params)
-    return Calibrated(result, tuple(legs), tuple(problem.params), lengths, before, rounds,
-                      parity, tuple(notes), spec)
+    return Calibrated(
+        result,
+        tuple(legs),
+        tuple(problem.params),
+        lengths,
+        before,
+        rounds,
+        parity,
+        tuple(notes),
+        spec,
+    )
 
 
 def _cost(problem: FitProblem, temperature: float) -> float:
@@ -496,7 +626,8 @@ def _check_bounds(result: FitResult, params) -> None:
             raise FitError(
                 f"{p.kind} of {p.owner} ({p.side}) ran to its bound ({v:.6g}, range {lo:.6g} to "
                 f"{hi:.6g}): the data cannot support a physical value; check the recordings "
-                "and the objectives")
+                "and the objectives"
+            )
 
 
 def to_calibration(cal: Calibrated, data_description: dict) -> Calibration:
@@ -522,17 +653,25 @@ def to_calibration(cal: Calibrated, data_description: dict) -> Calibration:
                 wearers.setdefault(p.owner, {})[s] = {"stationary_threshold_m_s2": fitted[i]}
     defaults = {}
     for side in ("left", "right"):
-        vals = [fitted[i] for i, p in enumerate(cal.params)
-                if p.kind == "threshold" and p.side in (side, "both")]
+        vals = [
+            fitted[i]
+            for i, p in enumerate(cal.params)
+            if p.kind == "threshold" and p.side in (side, "both")
+        ]
         if vals:
             v = float(np.mean([f.value for f in vals]))
-            defaults[side] = {"stationary_threshold_m_s2": FittedValue(
-                v, None, f"mean of the {len(vals)} fitted {side} thresholds, for wearers not "
-                         "in this file")}
+            defaults[side] = {
+                "stationary_threshold_m_s2": FittedValue(
+                    v,
+                    None,
+                    f"mean of the {len(vals)} fitted {side} thresholds, for wearers not "
+                    "in this file",
+                )
+            }
     prov = {
         "objectives": [{"name": n, "weight": w} for n, w in cal.spec.objectives.items()],
         "software": f"gaitcal {__version__}",
-        "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "data": data_description,
         "fit": {
             "solver": res.solver,
@@ -549,7 +688,10 @@ def to_calibration(cal: Calibrated, data_description: dict) -> Calibration:
             "parity_max_mm": cal.parity_max_mm,
         },
         "notes": list(cal.notes),
-        "settings": {k: (list(v) if isinstance(v, tuple) else v)
-                     for k, v in cal.spec.base.__dict__.items() if k in SETTING_KEYS},
+        "settings": {
+            k: (list(v) if isinstance(v, tuple) else v)
+            for k, v in cal.spec.base.__dict__.items()
+            if k in SETTING_KEYS
+        },
     }
     return Calibration(devices, wearers, defaults, prov)

@@ -38,20 +38,38 @@ import pandas as pd
 from pipeline._atomic import atomic_path, write_text_atomic
 from pipeline.errors import GaitcalError, InputError
 
-__all__ = ["CohortSpec", "fit_subject", "run_cohort", "summary_frame", "worker_env",
-           "SUMMARY_VALUES"]
+__all__ = [
+    "CohortSpec",
+    "fit_subject",
+    "run_cohort",
+    "summary_frame",
+    "worker_env",
+    "SUMMARY_VALUES",
+]
 
 SCHEMA = "gaitcal.cohort/1"
 
 #: Fitted values in the summary, per leg: (column, parameter kind).
-SUMMARY_VALUES = (("stationary_threshold_m_s2", "threshold"), ("fs_effective_hz", "fs"),
-                  ("scale", "scale"))
+SUMMARY_VALUES = (
+    ("stationary_threshold_m_s2", "threshold"),
+    ("fs_effective_hz", "fs"),
+    ("scale", "scale"),
+)
 
 SUMMARY_COLUMNS = (
     ["subject", "side", "device", "group", "paretic_side", "status"]
     + [c for name, _ in SUMMARY_VALUES for c in (name, f"{name}_se")]
-    + ["n_strides", "eps_mean_mm_before", "eps_sd_mm_before", "eps_mean_mm_after",
-       "eps_sd_mm_after", "cost_before", "cost_after", "converged", "fit_s"]
+    + [
+        "n_strides",
+        "eps_mean_mm_before",
+        "eps_sd_mm_before",
+        "eps_mean_mm_after",
+        "eps_sd_mm_after",
+        "cost_before",
+        "cost_after",
+        "converged",
+        "fit_s",
+    ]
 )
 
 
@@ -95,9 +113,11 @@ def _eps(evaluation) -> dict[str, dict[str, float]]:
     for side in ("left", "right"):
         row = tab[(tab["side"] == side) & (tab["group"] == "all")]
         if len(row):
-            out[side] = {"eps_mean_mm": float(row["eps_mean_mm"].iloc[0]),
-                         "eps_sd_mm": float(row["eps_sd_mm"].iloc[0]),
-                         "n": int(row["n"].iloc[0])}
+            out[side] = {
+                "eps_mean_mm": float(row["eps_mean_mm"].iloc[0]),
+                "eps_sd_mm": float(row["eps_sd_mm"].iloc[0]),
+                "n": int(row["n"].iloc[0]),
+            }
     return out
 
 
@@ -110,30 +130,38 @@ def fit_subject(trials, spec: CohortSpec) -> dict:
 
     trials = tuple(trials)
     base = LegParams(zupt=spec.zupt)
-    cspec = CalibrationSpec(dict(spec.objectives), shared_threshold=spec.shared_threshold,
-                            length=spec.length, base=base)
+    cspec = CalibrationSpec(
+        dict(spec.objectives), shared_threshold=spec.shared_threshold, length=spec.length, base=base
+    )
     has_mocap = any(t.mocap is not None for t in trials)
     t0 = time.perf_counter()
     cal = calibrate(trials, cspec)
     fit_s = time.perf_counter() - t0
-    data = {"trials": [f"{t.subject}/{t.trial}" for t in trials],
-            "devices": sorted({leg.recording.device for leg in cal.legs}),
-            "wearers": sorted({t.subject for t in trials})}
+    data = {
+        "trials": [f"{t.subject}/{t.trial}" for t in trials],
+        "devices": sorted({leg.recording.device for leg in cal.legs}),
+        "wearers": sorted({t.subject for t in trials}),
+    }
     calibration = to_calibration(cal, data)
     before = after = {}
     if has_mocap:
         before = _eps(evaluate_study(trials, base=base, length=spec.length))
-        after = _eps(evaluate_study(trials, calibration=calibration, base=base,
-                                    length=spec.length))
+        after = _eps(evaluate_study(trials, calibration=calibration, base=base, length=spec.length))
     res = cal.result
     params = []
     for i, p in enumerate(cal.params):
         se = float(res.se[i])
         reason = res.reasons[i] if p.free else (p.reason or res.reasons[i])
-        params.append({"kind": p.kind, "owner": p.owner, "side": p.side,
-                       "value": float(res.values[i]),
-                       "se": se if (np.isfinite(se) and p.free and reason is None) else None,
-                       "reason": reason})
+        params.append(
+            {
+                "kind": p.kind,
+                "owner": p.owner,
+                "side": p.side,
+                "value": float(res.values[i]),
+                "se": se if (np.isfinite(se) and p.free and reason is None) else None,
+                "reason": reason,
+            }
+        )
     n_strides = {"left": 0, "right": 0}
     for leg, lengths in zip(cal.legs, cal.lengths_m, strict=True):
         n_strides[leg.recording.side] += int(lengths.size)
@@ -159,8 +187,12 @@ def subject_task(manifest: str, subject: str, spec_json: dict) -> dict:
 
     spec = CohortSpec(**spec_json)
     t0 = time.perf_counter()
-    record: dict = {"schema": SCHEMA, "subject": subject, "spec": spec.to_json(),
-                    "host": f"{os.uname().nodename}:{os.getpid()}"}
+    record: dict = {
+        "schema": SCHEMA,
+        "subject": subject,
+        "spec": spec.to_json(),
+        "host": f"{os.uname().nodename}:{os.getpid()}",
+    }
     try:
         study = read_manifest(manifest)
         record.update(fit_subject(study.by_subject(subject), spec))
@@ -185,8 +217,12 @@ def _split_manifest(manifest: Path, out: Path) -> tuple[list[str], dict[str, Pat
     rows.columns = [c.strip() for c in rows.columns]
     for col in ("imu_path", "mocap_path"):
         if col in rows:
-            rows[col] = [v if not v.strip() or Path(v.strip()).is_absolute()
-                         else str((manifest.parent / v.strip()).resolve()) for v in rows[col]]
+            rows[col] = [
+                v
+                if not v.strip() or Path(v.strip()).is_absolute()
+                else str((manifest.parent / v.strip()).resolve())
+                for v in rows[col]
+            ]
     subjects = list(dict.fromkeys(rows["subject"].str.strip()))
     paths = {}
     for s in subjects:
@@ -218,7 +254,8 @@ def _check_settings(out: Path, manifest: Path, spec: CohortSpec, force: bool) ->
         if old.get("spec") != settings["spec"] or old.get("study") != settings["study"]:
             raise InputError(
                 f"'{out}': holds a cohort run with other settings ({old.get('study')}, "
-                f"{old.get('spec')}); choose another --out or pass --force to refit")
+                f"{old.get('spec')}); choose another --out or pass --force to refit"
+            )
     out.mkdir(parents=True, exist_ok=True)
     write_text_atomic(path, json.dumps(settings, indent=1) + "\n")
 
@@ -274,8 +311,10 @@ def run_cohort(
     todo = [s for s in subjects if force or not _result_path(out, s).is_file()]
     done_before = len(subjects) - len(todo)
     if done_before and progress:
-        print(f"resuming: {done_before} of {len(subjects)} subjects already done in {out}",
-              file=sys.stderr)
+        print(
+            f"resuming: {done_before} of {len(subjects)} subjects already done in {out}",
+            file=sys.stderr,
+        )
     spec_json = spec.to_json()
     if jax_cache is None:
         jax_cache = str(Path.home() / ".cache" / "gaitcal" / "jax")
@@ -287,8 +326,14 @@ def run_cohort(
 
     from tqdm import tqdm
 
-    bar = tqdm(total=len(subjects), initial=done_before, desc="subjects", unit="subject",
-               disable=not progress, file=sys.stderr)
+    bar = tqdm(
+        total=len(subjects),
+        initial=done_before,
+        desc="subjects",
+        unit="subject",
+        disable=not progress,
+        file=sys.stderr,
+    )
     try:
         if todo and client is None and scheduler is None and not workers:
             _use_cache(jax_cache)
@@ -296,8 +341,17 @@ def run_cohort(
                 finish(subject_task(str(paths[s]), s, spec_json))
                 bar.update(1)
         elif todo:
-            _run_dask(todo, paths, spec_json, finish, bar, workers=workers,
-                      scheduler=scheduler, client=client, jax_cache=jax_cache)
+            _run_dask(
+                todo,
+                paths,
+                spec_json,
+                finish,
+                bar,
+                workers=workers,
+                scheduler=scheduler,
+                client=client,
+                jax_cache=jax_cache,
+            )
     finally:
         bar.close()
     table = summary_frame(out, subjects, rows)
@@ -319,8 +373,9 @@ def _use_cache(jax_cache: str | None) -> None:
         jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
 
 
-def _run_dask(todo, paths, spec_json, finish, bar, *, workers, scheduler, client,
-              jax_cache) -> None:
+def _run_dask(
+    todo, paths, spec_json, finish, bar, *, workers, scheduler, client, jax_cache
+) -> None:
     from distributed import Client, LocalCluster, as_completed
 
     own = []
@@ -330,21 +385,31 @@ def _run_dask(todo, paths, spec_json, finish, bar, *, workers, scheduler, client
                 client = Client(scheduler)
             else:
                 env = worker_env(jax_cache)
-                cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1,
-                                       processes=True, env=env, dashboard_address=":0")
+                cluster = LocalCluster(
+                    n_workers=int(workers),
+                    threads_per_worker=1,
+                    processes=True,
+                    env=env,
+                    dashboard_address=":0",
+                )
                 own.append(cluster)
                 client = Client(cluster)
             own.insert(0, client)
         # one task per subject; the fit is pure, so a task lost with its worker reruns
-        futures = {client.submit(subject_task, str(paths[s]), s, spec_json, pure=False): s
-                   for s in todo}
+        futures = {
+            client.submit(subject_task, str(paths[s]), s, spec_json, pure=False): s for s in todo
+        }
         for fut in as_completed(futures):
             s = futures[fut]
             try:
                 record = fut.result()
             except Exception as exc:  # noqa: BLE001 - e.g. KilledWorker: recorded, not fatal
-                record = {"schema": SCHEMA, "subject": s, "spec": spec_json,
-                          "status": f"internal error: {type(exc).__name__}: {exc}"}
+                record = {
+                    "schema": SCHEMA,
+                    "subject": s,
+                    "spec": spec_json,
+                    "status": f"internal error: {type(exc).__name__}: {exc}",
+                }
             finish(record)
             bar.update(1)
     finally:
@@ -376,9 +441,14 @@ def summary_frame(out: Path, subjects: list[str], rows: pd.DataFrame) -> pd.Data
                 continue
             first = leg.iloc[0]
             device = first.get("device", "")
-            row = {"subject": s, "side": side, "device": device,
-                   "group": first.get("group", ""), "paretic_side": first.get("paretic_side", ""),
-                   "status": "not run" if rec is None else rec["status"]}
+            row = {
+                "subject": s,
+                "side": side,
+                "device": device,
+                "group": first.get("group", ""),
+                "paretic_side": first.get("paretic_side", ""),
+                "status": "not run" if rec is None else rec["status"],
+            }
             ok = rec is not None and rec["status"] == "ok"
             for name, kind in SUMMARY_VALUES:
                 p = _param_for(rec["params"], kind, s, side, device) if ok else None

@@ -27,8 +27,15 @@ from .batch import Batch
 from .objectives import Targets, residuals, weight_vector
 from .twin import batch_differentiable
 
-__all__ = ["Param", "FitProblem", "FitResult", "solve", "residual_vector",
-           "DEFAULT_TEMPERATURES", "SOLVER_NAME"]
+__all__ = [
+    "Param",
+    "FitProblem",
+    "FitResult",
+    "solve",
+    "residual_vector",
+    "DEFAULT_TEMPERATURES",
+    "SOLVER_NAME",
+]
 
 #: Stance temperatures (m/s^2) of the annealing, soft to hard; the last is the one at
 #: which the result and its uncertainty are reported. At 0.05 a stance sample 0.4 m/s^2
@@ -63,8 +70,11 @@ class Param:
 
     @property
     def name(self) -> str:
-        unit = {"threshold": "stationary_threshold_m_s2", "fs": "fs_effective_hz",
-                "scale": "scale"}[self.kind]
+        unit = {
+            "threshold": "stationary_threshold_m_s2",
+            "fs": "fs_effective_hz",
+            "scale": "scale",
+        }[self.kind]
         return f"{self.owner}:{self.side}:{unit}"
 
 
@@ -128,8 +138,7 @@ def _values(init, lo, hi, free_idx, u):
 
 
 def _residual_fn(u, args):
-    (data, targets, init, lo, hi, free_idx, index, rate_idx, temperature, settings,
-     weights) = args
+    (data, targets, init, lo, hi, free_idx, index, rate_idx, temperature, settings, weights) = args
     vals = _values(init, lo, hi, free_idx, u)
     out = batch_differentiable(data, vals[index], temperature, settings)
     return residuals(out, data.stride_mask, vals[rate_idx], targets, weights)
@@ -138,10 +147,19 @@ def _residual_fn(u, args):
 def _args(problem: FitProblem, temperature: float):
     b = problem.batch
     init, lo, hi = _init_bounds(problem)
-    return (b.data, jax.tree_util.tree_map(jnp.asarray, problem.targets), init, lo, hi,
-            jnp.asarray(np.flatnonzero(problem.free)), jnp.asarray(problem.index),
-            jnp.asarray(problem.rate_index), jnp.asarray(temperature), b.settings,
-            jnp.asarray(weight_vector(problem.weights)))
+    return (
+        b.data,
+        jax.tree_util.tree_map(jnp.asarray, problem.targets),
+        init,
+        lo,
+        hi,
+        jnp.asarray(np.flatnonzero(problem.free)),
+        jnp.asarray(problem.index),
+        jnp.asarray(problem.rate_index),
+        jnp.asarray(temperature),
+        b.settings,
+        jnp.asarray(weight_vector(problem.weights)),
+    )
 
 
 # filter_jit: the settings in ``args`` are Python values, hence static
@@ -168,8 +186,14 @@ def _least_squares(u0, args, max_steps: int):
         r0 = np.asarray(_residual_jit(u0, args))
         r1 = np.asarray(_residual_jit(sol.value, args))
         if not (np.all(np.isfinite(r1)) and r1 @ r1 < r0 @ r0):
-            sol2 = optx.least_squares(_residual_fn, optx.Dogleg(rtol=1e-6, atol=1e-8), u0, args,
-                                      max_steps=max_steps, throw=False)
+            sol2 = optx.least_squares(
+                _residual_fn,
+                optx.Dogleg(rtol=1e-6, atol=1e-8),
+                u0,
+                args,
+                max_steps=max_steps,
+                throw=False,
+            )
             if bool(sol2.result == optx.RESULTS.successful):
                 sol, ok, name = sol2, True, FALLBACK_NAME
     return sol, ok, name
@@ -196,8 +220,9 @@ def solve(
     init, lo, hi = (np.asarray(a)[problem.free] for a in _init_bounds(problem))
     for mult in starts:  # the starts compete at the softest temperature ...
         target = np.clip(init * mult, lo + 1e-3 * (hi - lo), hi - 1e-3 * (hi - lo))
-        u = jnp.asarray(np.where(is_thr, logit_bounded(target, lo, hi)
-                                 - logit_bounded(init, lo, hi), 0.0))
+        u = jnp.asarray(
+            np.where(is_thr, logit_bounded(target, lo, hi) - logit_bounded(init, lo, hi), 0.0)
+        )
         sol, ok, name = _least_squares(u, _args(problem, temperatures[0]), max_steps)
         r = residual_vector(problem, sol.value, temperatures[0])
         cost = float(0.5 * r @ r)
@@ -217,8 +242,21 @@ def solve(
     values, se, reasons = _uncertainty(problem, u, temperatures[-1])
     n_res = int(np.count_nonzero(residual_vector(problem, u, temperatures[-1])))
     msg = "converged" if converged else "the solver did not report convergence"
-    return FitResult(problem, values, se, reasons, cost_before, cost, n_res, converged, steps,
-                     temperatures[-1], msg, solver_name, tuple(starts))
+    return FitResult(
+        problem,
+        values,
+        se,
+        reasons,
+        cost_before,
+        cost,
+        n_res,
+        converged,
+        steps,
+        temperatures[-1],
+        msg,
+        solver_name,
+        tuple(starts),
+    )
 
 
 def _uncertainty(problem: FitProblem, u, temperature: float):
@@ -255,19 +293,30 @@ def _uncertainty(problem: FitProblem, u, temperature: float):
             dv_du = (values[i] - lo_all[i]) * (hi_all[i] - values[i]) / (hi_all[i] - lo_all[i])
             se[i] = dv_du * se_u[j]
     for k in np.flatnonzero(undetermined):
-        reasons[free_idx[k]] = ("not determined by the data: the objectives' Jacobian has "
-                                "no independent direction for it")
+        reasons[free_idx[k]] = (
+            "not determined by the data: the objectives' Jacobian has "
+            "no independent direction for it"
+        )
     for i in free_idx:
         if reasons[i] is None and np.isfinite(se[i]) and se[i] > 0.25 * abs(values[i]):
-            reasons[i] = (f"not determined by the data: its standard error ({se[i]:.3g}) "
-                          "exceeds a quarter of its value")
+            reasons[i] = (
+                f"not determined by the data: its standard error ({se[i]:.3g}) "
+                "exceeds a quarter of its value"
+            )
     return values, se, tuple(reasons)
 
 
-def with_init(problem: FitProblem, values: np.ndarray, batch: Batch | None = None,
-              targets: Targets | None = None) -> FitProblem:
+def with_init(
+    problem: FitProblem,
+    values: np.ndarray,
+    batch: Batch | None = None,
+    targets: Targets | None = None,
+) -> FitProblem:
     """The same problem started from ``values`` (and, after a rebuild, a new batch)."""
-    params = tuple(replace(p, init=float(v)) for p, v in zip(problem.params, values,
-                                                             strict=True))
-    return replace(problem, params=params, batch=batch or problem.batch,
-                   targets=targets if targets is not None else problem.targets)
+    params = tuple(replace(p, init=float(v)) for p, v in zip(problem.params, values, strict=True))
+    return replace(
+        problem,
+        params=params,
+        batch=batch or problem.batch,
+        targets=targets if targets is not None else problem.targets,
+    )

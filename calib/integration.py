@@ -29,8 +29,15 @@ from pipeline.constants import GRAVITY_M_S2
 from ._jax import jnp, linear_recurrence
 from .orientation import mahony_update
 
-__all__ = ["rotate", "earth_acceleration", "pivot_velocity", "integrate", "strapdown",
-           "remove_drift", "position"]
+__all__ = [
+    "rotate",
+    "earth_acceleration",
+    "pivot_velocity",
+    "integrate",
+    "strapdown",
+    "remove_drift",
+    "position",
+]
 
 _G = jnp.array([0.0, 0.0, GRAVITY_M_S2])
 
@@ -61,8 +68,10 @@ def integrate(acc_earth, weight, fs_hz, valid, *, scale=1.0, stance_velocity=Non
     w = weight[:, None]
     a_in = acc_earth.at[0].set(0.0)  # the runtime starts integrating at t = 1
     # u (3 components) and c share the recurrence coefficient: one scan for both
-    uc = linear_recurrence(1.0 - weight, jnp.concatenate(
-        [(1.0 - w) * a_in * dt + w * vref, (1.0 - weight)[:, None]], axis=1))
+    uc = linear_recurrence(
+        1.0 - weight,
+        jnp.concatenate([(1.0 - w) * a_in * dt + w * vref, (1.0 - weight)[:, None]], axis=1),
+    )
     v = remove_drift(uc[:, :3], uc[:, 3], weight, vref, valid)
     return v, position(v, dt, scale)
 
@@ -107,8 +116,11 @@ def _strapdown_scan(q0, gyr, acc, weight, dt, kp_stance, kp_motion, pivot_r):
     integrating = jnp.ones_like(weight).at[0].set(0.0)  # the runtime starts at t = 1
     carry = (q0, jnp.zeros(3), jnp.zeros((), weight.dtype))
     _, out = jax.lax.scan(
-        lambda cr, x: _strapdown_step(cr, x, dt, kp_stance, kp_motion, pivot_r), carry,
-        (gyr, acc, weight, integrating), unroll=8)
+        lambda cr, x: _strapdown_step(cr, x, dt, kp_stance, kp_motion, pivot_r),
+        carry,
+        (gyr, acc, weight, integrating),
+        unroll=8,
+    )
     return out
 
 
@@ -122,8 +134,9 @@ def _strapdown_jvp(primals, tangents):
     # pivot vector are constants of the fit; a tangent on them is refused, not dropped.
     q0, gyr, acc, weight, dt, kp_stance, kp_motion, pivot_r = primals
     dq0, *rest = tangents
-    for name, t in zip(("gyr", "acc", "kp_stance", "kp_motion", "pivot_r"),
-                       rest[:2] + rest[4:], strict=True):
+    for name, t in zip(
+        ("gyr", "acc", "kp_stance", "kp_motion", "pivot_r"), rest[:2] + rest[4:], strict=True
+    ):
         if not (t is None or isinstance(t, SymbolicZero)):
             raise NotImplementedError(f"strapdown: no derivative with respect to {name}")
     dw, ddt = rest[2], rest[3]
@@ -136,9 +149,12 @@ def _strapdown_jvp(primals, tangents):
         state, dstate = carry
         g, a, w, dwt, on = inp
         (state, out), (dstate, dout) = jax.jvp(
-            lambda s_, w_, dt_: _strapdown_step(s_, (g, a, w_, on), dt_, kp_stance, kp_motion,
-                                                pivot_r),
-            (state, w, dt), (dstate, dwt, ddt))
+            lambda s_, w_, dt_: _strapdown_step(
+                s_, (g, a, w_, on), dt_, kp_stance, kp_motion, pivot_r
+            ),
+            (state, w, dt),
+            (dstate, dwt, ddt),
+        )
         return (state, dstate), (out, dout)
 
     zero = (jnp.zeros(3), jnp.zeros((), weight.dtype))

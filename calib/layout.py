@@ -120,7 +120,8 @@ def build_leg(
             f"at threshold {params.stationary_threshold_m_s2:.3g} m/s^2 and {fs_hz:.6g} Hz the"
             f" runtime splits this recording into {res.bouts.shape[0]} walking bouts (a rest"
             " of 5 s or more inside it); the fit handles one bout per recording: cut the"
-            " recording at the rest, or check the stationary threshold")
+            " recording at the rest, or check the stationary threshold"
+        )
     p = pad_length(params.filter_edge)
     m = p + N + p
     mag = np.linalg.norm(acc_m_s2, axis=1)
@@ -130,12 +131,12 @@ def build_leg(
         ext_lp = _extension(n, m, "rest", rest_level(dev, fs_hz))
         ext_hp = ext_lp
         buf = np.zeros(m)
-        buf[p: p + n] = dev
+        buf[p : p + n] = dev
     else:
         ext_hp = _extension(n, m, params.filter_edge, None)
         ext_lp = ext_hp
         buf = np.zeros(m)
-        buf[p: p + n] = mag
+        buf[p : p + n] = mag
     mag_ext = ext_hp.extend(buf)
     acc = np.tile([0.0, 0.0, GRAVITY_M_S2], (N, 1))
     acc[:n] = acc_m_s2
@@ -161,9 +162,24 @@ def build_leg(
     smask = cmask[1:] & cmask[:-1]
     trusted = np.zeros(max(K - 1, 0), dtype=bool)
     trusted[: res.strides.n] = res.strides.trusted
-    return LegData(acc, gyr, mag_ext, ext_hp, ext_lp, np.asarray(n), np.arange(N) < n, init,
-                   contacts, cmask, smask, trusted, pivot_r, q_init, dq_init,
-                   np.asarray(float(fs_hz)))
+    return LegData(
+        acc,
+        gyr,
+        mag_ext,
+        ext_hp,
+        ext_lp,
+        np.asarray(n),
+        np.arange(N) < n,
+        init,
+        contacts,
+        cmask,
+        smask,
+        trusted,
+        pivot_r,
+        q_init,
+        dq_init,
+        np.asarray(float(fs_hz)),
+    )
 
 
 def _initial_quaternion(init_acc: np.ndarray, fs_hz: float, params: LegParams):
@@ -182,8 +198,10 @@ def _initial_quaternion(init_acc: np.ndarray, fs_hz: float, params: LegParams):
     kw = dict(kp_init=params.kp_init, init_iterations=params.init_iterations)
     q = initial_quaternion(init_acc, fs_hz, **kw)
     h = 1e-3 * fs_hz
-    dq = (initial_quaternion(init_acc, fs_hz + h, **kw)
-          - initial_quaternion(init_acc, fs_hz - h, **kw)) / (2.0 * h)
+    dq = (
+        initial_quaternion(init_acc, fs_hz + h, **kw)
+        - initial_quaternion(init_acc, fs_hz - h, **kw)
+    ) / (2.0 * h)
     return q, dq
 
 

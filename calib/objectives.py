@@ -75,11 +75,25 @@ class Targets(NamedTuple):
 
 def empty_targets(n_legs: int, n_slots: int, n_pairs: int = 1, n_rates: int = 1) -> Targets:
     z = np.zeros
-    return Targets(z((n_legs, n_slots)), z((n_legs, n_slots), bool), z((n_legs, n_slots)),
-                   z((n_legs, n_slots), bool), np.asarray(True), z(n_pairs, int), z(n_pairs, int),
-                   z(n_pairs, bool), z(n_legs, bool), z(n_legs), z(n_legs, bool), np.ones(n_rates),
-                   np.full(n_rates, SCALES["fs_rel"]), z(n_rates, bool), np.ones(n_rates),
-                   np.full(n_rates, SCALES["fs_rel"]), z(n_rates, bool))
+    return Targets(
+        z((n_legs, n_slots)),
+        z((n_legs, n_slots), bool),
+        z((n_legs, n_slots)),
+        z((n_legs, n_slots), bool),
+        np.asarray(True),
+        z(n_pairs, int),
+        z(n_pairs, int),
+        z(n_pairs, bool),
+        z(n_legs, bool),
+        z(n_legs),
+        z(n_legs, bool),
+        np.ones(n_rates),
+        np.full(n_rates, SCALES["fs_rel"]),
+        z(n_rates, bool),
+        np.ones(n_rates),
+        np.full(n_rates, SCALES["fs_rel"]),
+        z(n_rates, bool),
+    )
 
 
 def _masked(x, mask):
@@ -89,10 +103,12 @@ def _masked(x, mask):
 def mocap_residuals(out, mask, fs_fitted, t: Targets):
     length = jnp.where(t.horizontal, out.length_horizontal_m, out.length_m)
     r_len = _masked((length - t.ref_length_m) / SCALES["length_m"], t.ref_mask & mask)
-    r_dur = _masked((out.duration_s - t.ref_duration_s) / SCALES["duration_s"],
-                    t.duration_mask & mask)
-    r_clock = _masked((fs_fitted - t.fs_mocap_hz) / t.fs_mocap_hz / t.fs_mocap_scale,
-                      t.fs_mocap_mask)
+    r_dur = _masked(
+        (out.duration_s - t.ref_duration_s) / SCALES["duration_s"], t.duration_mask & mask
+    )
+    r_clock = _masked(
+        (fs_fitted - t.fs_mocap_hz) / t.fs_mocap_hz / t.fs_mocap_scale, t.fs_mocap_mask
+    )
     return jnp.concatenate([r_len.ravel(), r_dur.ravel(), r_clock])
 
 
@@ -112,8 +128,9 @@ def loop_residuals(out, mask, t: Targets):
 
 def distance_residuals(out, mask, t: Targets):
     w = jnp.where(t.distance_mask, t.distance_m, 1.0)
-    return _masked((out.start_to_end_horizontal_m - w) / w / SCALES["distance_rel"],
-                   t.distance_mask)
+    return _masked(
+        (out.start_to_end_horizontal_m - w) / w / SCALES["distance_rel"], t.distance_mask
+    )
 
 
 def timestamp_residuals(fs_fitted, t: Targets):

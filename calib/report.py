@@ -18,31 +18,41 @@ def fit_table(cal: Calibrated) -> pd.DataFrame:
     rows = []
     for i, p in enumerate(cal.params):
         se = res.se[i] if p.free else np.nan
-        rows.append({
-            "value": p.kind, "owner": p.owner, "side": p.side,
-            "start": p.init if not p.free else np.nan,
-            "fitted": res.values[i], "se": se if np.isfinite(se) else np.nan,
-            "unit": _UNIT[p.kind],
-            "note": "" if (p.free and res.reasons[i] is None) else (
-                (res.reasons[i] if p.free else p.reason) or ""),
-        })
+        rows.append(
+            {
+                "value": p.kind,
+                "owner": p.owner,
+                "side": p.side,
+                "start": p.init if not p.free else np.nan,
+                "fitted": res.values[i],
+                "se": se if np.isfinite(se) else np.nan,
+                "unit": _UNIT[p.kind],
+                "note": ""
+                if (p.free and res.reasons[i] is None)
+                else ((res.reasons[i] if p.free else p.reason) or ""),
+            }
+        )
     return pd.DataFrame(rows)
 
 
 def print_fit(cal: Calibrated) -> None:
     res = cal.result
     t = fit_table(cal)
-    print(f"fit: {res.message} after {res.steps} solver steps in {cal.rounds} round(s); "
-          f"cost {res.cost_before:.4g} -> {res.cost_after:.4g} ({res.n_residuals} residuals); "
-          f"{res.solver}")
+    print(
+        f"fit: {res.message} after {res.steps} solver steps in {cal.rounds} round(s); "
+        f"cost {res.cost_before:.4g} -> {res.cost_after:.4g} ({res.n_residuals} residuals); "
+        f"{res.solver}"
+    )
     for _, r in t.iterrows():
         se = f" +- {r.se:.3g}" if np.isfinite(r.se) else ""
         note = f"   ({r.note})" if r.note else ""
         print(f"  {r.value:9s} {r.owner:>10s} {r.side:5s} {r.fitted:12.6g}{se} {r.unit}{note}")
     for n in cal.notes:
         print(f"  note: {n}")
-    print(f"  runtime at the fitted values reproduces the fit's stride lengths within "
-          f"{cal.parity_max_mm:.3g} mm")
+    print(
+        f"  runtime at the fitted values reproduces the fit's stride lengths within "
+        f"{cal.parity_max_mm:.3g} mm"
+    )
 
 
 def agreement_before_after(study, calibration, length: str = "horizontal") -> tuple:

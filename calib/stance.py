@@ -64,8 +64,7 @@ def filtfilt(coef, x_ext, end_ext):
     return yr[::-1]
 
 
-def filtered_magnitude(acc_mag_ext, fs_hz, hp_cutoff_hz, lp_cutoff_hz, ext_hp, ext_lp,
-                       rest: bool):
+def filtered_magnitude(acc_mag_ext, fs_hz, hp_cutoff_hz, lp_cutoff_hz, ext_hp, ext_lp, rest: bool):
     """Filtered magnitude deviation over the padded buffer (valid part and extensions).
 
     Parameters

@@ -37,5 +37,11 @@ def extract_strides(position_m, contacts, stride_mask, fs_hz, n_valid):
     d = jnp.where(stride_mask[:, None], d, 0.0)
     dur = jnp.where(stride_mask, (i1 - i0) / fs_hz, 0.0)
     final = position_m[n_valid - 1]
-    return StrideOutputs(_safe_norm(d), _safe_norm(d[:, :2]), dur, stride_mask, final,
-                         _safe_norm((final - position_m[0])[:2]))
+    return StrideOutputs(
+        _safe_norm(d),
+        _safe_norm(d[:, :2]),
+        dur,
+        stride_mask,
+        final,
+        _safe_norm((final - position_m[0])[:2]),
+    )

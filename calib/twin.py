@@ -13,6 +13,7 @@ from functools import partial
 from typing import NamedTuple
 
 import jax
+
 from pipeline.params import LegParams
 
 from . import integration, orientation, stance, strides
@@ -43,9 +44,17 @@ class TwinSettings(NamedTuple):
 def settings_from(p: LegParams) -> TwinSettings:
     if p.ahrs != "mahony":
         raise ValueError("the twin implements the 'mahony' AHRS only")
-    return TwinSettings(p.hp_cutoff_hz, p.lp_cutoff_hz, pad_length(p.filter_edge), p.kp_init,
-                        p.kp_stance, p.kp_motion, p.init_iterations, p.zupt == "pivot",
-                        p.filter_edge == "rest")
+    return TwinSettings(
+        p.hp_cutoff_hz,
+        p.lp_cutoff_hz,
+        pad_length(p.filter_edge),
+        p.kp_init,
+        p.kp_stance,
+        p.kp_motion,
+        p.init_iterations,
+        p.zupt == "pivot",
+        p.filter_edge == "rest",
+    )
 
 
 class LegOutputs(NamedTuple):
@@ -58,8 +67,9 @@ def leg_forward(data: LegData, theta, temperature_m_s2, settings: TwinSettings) 
     """One leg. ``theta = (threshold_m_s2, fs_hz, scale)``."""
     threshold, fs, scale = theta[0], theta[1], theta[2]
     s = settings
-    m = stance.filtered_magnitude(data.mag_ext, fs, s.hp_cutoff_hz, s.lp_cutoff_hz,
-                                  data.ext_hp, data.ext_lp, s.rest)
+    m = stance.filtered_magnitude(
+        data.mag_ext, fs, s.hp_cutoff_hz, s.lp_cutoff_hz, data.ext_hp, data.ext_lp, s.rest
+    )
     n_buf = data.acc.shape[0]
     m = jax.lax.dynamic_slice(m, (s.edge_pad,), (n_buf,))
     w = stance.stance_weight(m, threshold, temperature_m_s2)
@@ -67,8 +77,15 @@ def leg_forward(data: LegData, theta, temperature_m_s2, settings: TwinSettings) 
     q_init = orientation.initial_quaternion(data.q_init, data.dq_init_dfs, data.fs_build, fs)
     gyr_c = data.gyr - orientation.gyro_bias(data.gyr, data.init_mask)
     u, c, vref = integration.strapdown(
-        q_init, gyr_c, data.acc, w, fs, kp_stance=s.kp_stance, kp_motion=s.kp_motion,
-        pivot_r=data.pivot_r if s.pivot else None)
+        q_init,
+        gyr_c,
+        data.acc,
+        w,
+        fs,
+        kp_stance=s.kp_stance,
+        kp_motion=s.kp_motion,
+        pivot_r=data.pivot_r if s.pivot else None,
+    )
     v = integration.remove_drift(u, c, w, vref, data.valid)
     p = integration.position(v, 1.0 / fs, scale)
     out = strides.extract_strides(p, data.contacts, data.stride_mask, fs, data.n)
@@ -77,8 +94,9 @@ def leg_forward(data: LegData, theta, temperature_m_s2, settings: TwinSettings) 
 
 def batch_forward(batch: LegData, thetas, temperature_m_s2, settings: TwinSettings):
     """``vmap`` of :func:`leg_forward` over stacked legs; ``thetas`` is ``(L, 3)``."""
-    return jax.vmap(leg_forward, in_axes=(0, 0, None, None))(batch, thetas, temperature_m_s2,
-                                                             settings)
+    return jax.vmap(leg_forward, in_axes=(0, 0, None, None))(
+        batch, thetas, temperature_m_s2, settings
+    )
 
 
 class Differentiable(NamedTuple):
@@ -92,8 +110,13 @@ class Differentiable(NamedTuple):
 
 
 def _differentiable(s: strides.StrideOutputs) -> Differentiable:
-    return Differentiable(s.length_m, s.length_horizontal_m, s.duration_s, s.final_position_m,
-                          s.start_to_end_horizontal_m)
+    return Differentiable(
+        s.length_m,
+        s.length_horizontal_m,
+        s.duration_s,
+        s.final_position_m,
+        s.start_to_end_horizontal_m,
+    )
 
 
 def leg_value_and_jacobian(data: LegData, theta, temperature_m_s2, settings: TwinSettings):
@@ -102,6 +125,7 @@ def leg_value_and_jacobian(data: LegData, theta, temperature_m_s2, settings: Twi
     Positions are linear in the scale, so only the threshold and the rate need tangents
     (forward mode, two directions); the scale column is the unscaled output itself.
     """
+
     def unscaled(tf):
         th = jnp.stack([tf[0], tf[1], jnp.ones_like(tf[0])])
         out = _differentiable(leg_forward(data, th, temperature_m_s2, settings).strides)
@@ -111,10 +135,14 @@ def leg_value_and_jacobian(data: LegData, theta, temperature_m_s2, settings: Twi
     scale = theta[2]
     scaled = Differentiable(True, True, False, True, True)
     value = Differentiable(*(b * scale if s else b for b, s in zip(base, scaled, strict=True)))
-    jac = Differentiable(*(
-        jnp.concatenate([j * scale, b[..., None]], axis=-1) if s
-        else jnp.concatenate([j, jnp.zeros_like(b)[..., None]], axis=-1)
-        for j, b, s in zip(jac2, base, scaled, strict=True)))
+    jac = Differentiable(
+        *(
+            jnp.concatenate([j * scale, b[..., None]], axis=-1)
+            if s
+            else jnp.concatenate([j, jnp.zeros_like(b)[..., None]], axis=-1)
+            for j, b, s in zip(jac2, base, scaled, strict=True)
+        )
+    )
     return value, jac
 
 
@@ -131,6 +159,7 @@ def _batch_differentiable_jvp(settings, primals, tangents):
     data, thetas, temperature = primals
     dthetas = tangents[1]
     value, jac = jax.vmap(leg_value_and_jacobian, in_axes=(0, 0, None, None))(
-        data, thetas, temperature, settings)
+        data, thetas, temperature, settings
+    )
     tangent = Differentiable(*(jnp.einsum("l...k,lk->l...", j, dthetas) for j in jac))
     return value, tangent

@@ -24,8 +24,12 @@ def main(argv=None) -> None:
     ap.add_argument("--mount", choices=["shank", "foot"], default="shank")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--trials", type=int, default=6)
-    ap.add_argument("--zupt", choices=["plain", "pivot"], default=None,
-                    help="default: pivot for shank, plain for foot")
+    ap.add_argument(
+        "--zupt",
+        choices=["plain", "pivot"],
+        default=None,
+        help="default: pivot for shank, plain for foot",
+    )
     args = ap.parse_args(argv)
     zupt = args.zupt or ("pivot" if args.mount == "shank" else "plain")
 
@@ -40,16 +44,19 @@ def main(argv=None) -> None:
     sim = simulate_study("paper", seed=args.seed, mount=args.mount, n_trials=args.trials)
     study = sim.study
     names = sorted({t.trial for t in study.trials})
-    fit_names, test_names = names[: len(names) // 2], names[len(names) // 2:]
+    fit_names, test_names = names[: len(names) // 2], names[len(names) // 2 :]
     fit = Study(tuple(t for t in study.trials if t.trial in fit_names))
     test = Study(tuple(t for t in study.trials if t.trial in test_names))
     base = LegParams(zupt=zupt)
-    print(f"paper preset, seed {args.seed}, {args.mount} mount, zupt {zupt}; fit on "
-          f"{fit_names}, test on {test_names}")
+    print(
+        f"paper preset, seed {args.seed}, {args.mount} mount, zupt {zupt}; fit on "
+        f"{fit_names}, test on {test_names}"
+    )
 
     def show(ev, title):
-        a = ev.agreement[["side", "group", "n", "eps_mean_mm", "eps_mean_pct", "eps_sd_mm",
-                          "eps_sd_pct"]]
+        a = ev.agreement[
+            ["side", "group", "n", "eps_mean_mm", "eps_mean_pct", "eps_sd_mm", "eps_sd_pct"]
+        ]
         print(title)
         print(a.to_string(index=False, float_format=lambda v: f"{v:.2f}"))
         return a
@@ -64,15 +71,20 @@ def main(argv=None) -> None:
         if p.kind == "fs":
             true = sim.truth.devices[p.owner].fs_effective_hz
             v = cal.result.values[i]
-            print(f"  {p.owner}: fitted {v:.4f} Hz, true {true:.4f} Hz, "
-                  f"error {(v / true - 1) * 100:+.4f} %")
+            print(
+                f"  {p.owner}: fitted {v:.4f} Hz, true {true:.4f} Hz, "
+                f"error {(v / true - 1) * 100:+.4f} %"
+            )
     calibration = to_calibration(cal, {"trials": fit_names})
-    after = show(evaluate_study(test, calibration=calibration),
-                 "\ntest trials after the mocap calibration:")
+    after = show(
+        evaluate_study(test, calibration=calibration), "\ntest trials after the mocap calibration:"
+    )
     worst_mean = np.nanmax(np.abs(after["eps_mean_pct"]))
     worst_sd = np.nanmax(after["eps_sd_pct"])
-    print(f"largest |mean error| {worst_mean:.2f} % (goal <= 0.5 %), largest SD "
-          f"{worst_sd:.2f} % (goal <= 1.0 %)")
+    print(
+        f"largest |mean error| {worst_mean:.2f} % (goal <= 0.5 %), largest SD "
+        f"{worst_sd:.2f} % (goal <= 1.0 %)"
+    )
 
     cal_e = calibrate(fit, CalibrationSpec({"endpoint": 1.0}, base=base))
     print("\nequal-endpoint calibration:")
@@ -81,16 +93,21 @@ def main(argv=None) -> None:
     ev = evaluate_study(test, calibration=calibration_e)
     s = ev.strides
     s = s[s["flags"].fillna("") == ""]
-    ratio = s[s.side == "left"].length_horizontal_m.mean() / s[s.side == "right"].length_horizontal_m.mean()
+    ratio = (
+        s[s.side == "left"].length_horizontal_m.mean()
+        / s[s.side == "right"].length_horizontal_m.mean()
+    )
     true_l, true_r = [], []
     for tt in sim.truth.trials:
         if tt.trial in test_names:
             true_l += list(tt.legs["left"].stride_length_horizontal_m)
             true_r += list(tt.legs["right"].stride_length_horizontal_m)
     true_ratio = np.mean(true_l) / np.mean(true_r)
-    print(f"left/right ratio of mean stride length on the test trials: {ratio:.4f} after the "
-          f"endpoint calibration, true {true_ratio:.4f}: {(ratio / true_ratio - 1) * 100:+.2f} % "
-          "(goal within 0.5 %)")
+    print(
+        f"left/right ratio of mean stride length on the test trials: {ratio:.4f} after the "
+        f"endpoint calibration, true {true_ratio:.4f}: {(ratio / true_ratio - 1) * 100:+.2f} % "
+        "(goal within 0.5 %)"
+    )
     print(f"\ndone in {time.perf_counter() - t0:.0f} s")
 
 

@@ -36,8 +36,11 @@ def paired(a: np.ndarray, b: np.ndarray) -> dict:
     d = np.asarray(a, float) - np.asarray(b, float)
     ok = np.isfinite(d)
     d = d[ok]
-    out = {"n": int(d.size), "mean_diff": float(np.mean(d)) if d.size else np.nan,
-           "sd_diff": float(np.std(d, ddof=1)) if d.size > 1 else np.nan}
+    out = {
+        "n": int(d.size),
+        "mean_diff": float(np.mean(d)) if d.size else np.nan,
+        "sd_diff": float(np.std(d, ddof=1)) if d.size > 1 else np.nan,
+    }
     out["d_z"] = out["mean_diff"] / out["sd_diff"] if d.size > 1 and out["sd_diff"] > 0 else np.nan
     if d.size >= 5 and np.any(d != 0):
         out["wilcoxon_p"] = float(stats.wilcoxon(d).pvalue)
@@ -49,22 +52,30 @@ def paired(a: np.ndarray, b: np.ndarray) -> dict:
 
 def _leg_table(summary: pd.DataFrame) -> pd.DataFrame:
     s = summary[summary["status"] == "ok"].copy()
-    s["role"] = np.where(s["group"] == "hemiparetic",
-                         np.where(s["side"] == s["paretic_side"], "paretic", "non-paretic"),
-                         s["side"])
+    s["role"] = np.where(
+        s["group"] == "hemiparetic",
+        np.where(s["side"] == s["paretic_side"], "paretic", "non-paretic"),
+        s["side"],
+    )
     return s
 
 
 def _fmt(d: dict) -> str:
-    return (f"n = {d['n']}, mean difference {d['mean_diff']:.4g} (SD {d['sd_diff']:.3g}), "
-            f"d_z = {d['d_z']:.2f}, Wilcoxon p = {d['wilcoxon_p']:.3g}, paired t p = "
-            f"{d['t_p']:.3g}")
+    return (
+        f"n = {d['n']}, mean difference {d['mean_diff']:.4g} (SD {d['sd_diff']:.3g}), "
+        f"d_z = {d['d_z']:.2f}, Wilcoxon p = {d['wilcoxon_p']:.3g}, paired t p = "
+        f"{d['t_p']:.3g}"
+    )
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--subjects", type=int, default=30,
-                    help="hemiparetic wearers (and as many healthy ones); default 30")
+    ap.add_argument(
+        "--subjects",
+        type=int,
+        default=30,
+        help="hemiparetic wearers (and as many healthy ones); default 30",
+    )
     ap.add_argument("--trials", type=int, default=6)
     ap.add_argument("--mount", choices=["shank", "foot"], default="shank")
     ap.add_argument("--seed", type=int, default=7)
@@ -85,26 +96,41 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     manifest = out / "study" / "manifest.csv"
     if not manifest.is_file():
-        sim = simulate_study("cohort", seed=args.seed, n_subjects=2 * args.subjects,
-                             n_trials=args.trials, mount=args.mount)
+        sim = simulate_study(
+            "cohort",
+            seed=args.seed,
+            n_subjects=2 * args.subjects,
+            n_trials=args.trials,
+            mount=args.mount,
+        )
         write_sim_study(sim, out / "study", force=True)
-    print(f"study: {2 * args.subjects} wearers x {args.trials} trials ({args.mount}), "
-          f"{time.perf_counter() - t0:.0f} s")
+    print(
+        f"study: {2 * args.subjects} wearers x {args.trials} trials ({args.mount}), "
+        f"{time.perf_counter() - t0:.0f} s"
+    )
     runs = {}
     for name, shared in (("per_leg", False), ("shared", True)):
         t1 = time.perf_counter()
         spec = CohortSpec({"mocap": 1.0}, shared_threshold=shared, zupt=zupt)
         runs[name] = run_cohort(manifest, spec, out / name, workers=args.workers)
         n_ok = runs[name].groupby("subject")["status"].first().eq("ok").sum()
-        print(f"{name}: {n_ok} of {2 * args.subjects} wearers fitted, "
-              f"{time.perf_counter() - t1:.0f} s")
+        print(
+            f"{name}: {n_ok} of {2 * args.subjects} wearers fitted, "
+            f"{time.perf_counter() - t1:.0f} s"
+        )
 
     legs = _leg_table(runs["per_leg"])
     thr = legs.pivot_table(index="subject", columns="role", values="stationary_threshold_m_s2")
-    hemi = thr[["paretic", "non-paretic"]].dropna() if {"paretic", "non-paretic"} <= set(thr) \
+    hemi = (
+        thr[["paretic", "non-paretic"]].dropna()
+        if {"paretic", "non-paretic"} <= set(thr)
         else pd.DataFrame(columns=["paretic", "non-paretic"])
-    healthy = thr[["left", "right"]].dropna() if {"left", "right"} <= set(thr) \
+    )
+    healthy = (
+        thr[["left", "right"]].dropna()
+        if {"left", "right"} <= set(thr)
         else pd.DataFrame(columns=["left", "right"])
+    )
     t_hemi = paired(hemi["paretic"].to_numpy(), hemi["non-paretic"].to_numpy())
     t_healthy = paired(healthy["left"].to_numpy(), healthy["right"].to_numpy())
 
@@ -118,10 +144,13 @@ def main(argv=None) -> int:
     for name in runs:
         t = both[name].loc[common]
         err[name] = t
-    abs_mean = paired(err["per_leg"]["eps_mean_mm_after"].abs().to_numpy(),
-                      err["shared"]["eps_mean_mm_after"].abs().to_numpy())
-    sd = paired(err["per_leg"]["eps_sd_mm_after"].to_numpy(),
-                err["shared"]["eps_sd_mm_after"].to_numpy())
+    abs_mean = paired(
+        err["per_leg"]["eps_mean_mm_after"].abs().to_numpy(),
+        err["shared"]["eps_mean_mm_after"].abs().to_numpy(),
+    )
+    sd = paired(
+        err["per_leg"]["eps_sd_mm_after"].to_numpy(), err["shared"]["eps_sd_mm_after"].to_numpy()
+    )
 
     def lr_bias(t: pd.DataFrame) -> pd.Series:
         e = t["eps_mean_mm_after"].unstack("side")
@@ -129,8 +158,9 @@ def main(argv=None) -> int:
 
     bias = {n: lr_bias(err[n]) for n in runs}
     bsub = bias["per_leg"].index.intersection(bias["shared"].index)
-    bias_cmp = paired(bias["per_leg"].loc[bsub].abs().to_numpy(),
-                      bias["shared"].loc[bsub].abs().to_numpy())
+    bias_cmp = paired(
+        bias["per_leg"].loc[bsub].abs().to_numpy(), bias["shared"].loc[bsub].abs().to_numpy()
+    )
 
     def by_group(name: str) -> pd.DataFrame:
         t = err[name].reset_index()
@@ -147,8 +177,9 @@ def main(argv=None) -> int:
     ax[0].set_title(f"per-leg thresholds (d_z = {t_hemi['d_z']:.2f})")
     for k, name in enumerate(("shared", "per_leg")):
         v = err[name]["eps_mean_mm_after"].abs()
-        ax[1].scatter(np.full(v.size, k) + np.random.default_rng(k).uniform(-0.1, 0.1, v.size),
-                      v, s=12)
+        ax[1].scatter(
+            np.full(v.size, k) + np.random.default_rng(k).uniform(-0.1, 0.1, v.size), v, s=12
+        )
     ax[1].set_xticks([0, 1], ["shared", "per leg"])
     ax[1].set_ylabel("|mean stride error| after fit (mm), per leg")
     b_sh, b_pl = bias["shared"].loc[bsub].abs(), bias["per_leg"].loc[bsub].abs()
@@ -187,13 +218,15 @@ def main(argv=None) -> int:
         "",
         "Mean over legs, per group (mm), per-leg fit:",
         "",
-        by_group("per_leg").round(2).to_markdown() if _has_tabulate() else
-        by_group("per_leg").round(2).to_string(),
+        by_group("per_leg").round(2).to_markdown()
+        if _has_tabulate()
+        else by_group("per_leg").round(2).to_string(),
         "",
         "Shared threshold:",
         "",
-        by_group("shared").round(2).to_markdown() if _has_tabulate() else
-        by_group("shared").round(2).to_string(),
+        by_group("shared").round(2).to_markdown()
+        if _has_tabulate()
+        else by_group("shared").round(2).to_string(),
         "",
         "Wearers whose fit failed (status):",
         "",
@@ -201,8 +234,12 @@ def main(argv=None) -> int:
     for name, table in runs.items():
         bad = table[table["status"] != "ok"].groupby("subject")["status"].first()
         lines += [f"- {name} {s}: {msg}" for s, msg in bad.items()] or [f"- {name}: none"]
-    lines += ["", "![thresholds](thresholds.png)", "",
-              f"Total time {time.perf_counter() - t0:.0f} s."]
+    lines += [
+        "",
+        "![thresholds](thresholds.png)",
+        "",
+        f"Total time {time.perf_counter() - t0:.0f} s.",
+    ]
     text = "\n".join(lines) + "\n"
     (out / "report.md").write_text(text, encoding="utf-8")
     print(text)

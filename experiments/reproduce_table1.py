@@ -45,10 +45,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--trials", type=int, default=6, help="walks per subject (the seed: 6)")
     ap.add_argument("--out", help="keep the simulated study and the evaluation here")
     ap.add_argument("--figures", action="store_true", help="write the figures too")
-    ap.add_argument("--zupt", choices=["pivot", "plain"], default="pivot",
-                    help="stance update: 'plain' is the seed's zero-velocity update, which "
-                         "under-reads the simulated shank by about 25 %% (it pivots in "
-                         "stance); 'pivot' (default) is gaitcal's pivot-aware update")
+    ap.add_argument(
+        "--zupt",
+        choices=["pivot", "plain"],
+        default="pivot",
+        help="stance update: 'plain' is the seed's zero-velocity update, which "
+        "under-reads the simulated shank by about 25 %% (it pivots in "
+        "stance); 'pivot' (default) is gaitcal's pivot-aware update",
+    )
     ap.add_argument("--force", action="store_true")
     args = ap.parse_args(argv)
 
@@ -59,13 +63,35 @@ def main(argv: list[str] | None = None) -> int:
         root = Path(args.out) if args.out else Path(tmp)
         study_dir, eval_dir = root / "study", root / "evaluation"
         force = ["--force"] if args.force else []
-        rc = gaitcal(["simulate", "--preset", "paper", "--seed", str(args.seed), "--trials",
-                      str(args.trials), "--out", str(study_dir), *force])
+        rc = gaitcal(
+            [
+                "simulate",
+                "--preset",
+                "paper",
+                "--seed",
+                str(args.seed),
+                "--trials",
+                str(args.trials),
+                "--out",
+                str(study_dir),
+                *force,
+            ]
+        )
         if rc:
             return rc
-        rc = gaitcal(["evaluate", str(study_dir / "manifest.csv"), "--out", str(eval_dir),
-                      "--figures", "first" if args.figures else "none", "--zupt", args.zupt,
-                      *force])
+        rc = gaitcal(
+            [
+                "evaluate",
+                str(study_dir / "manifest.csv"),
+                "--out",
+                str(eval_dir),
+                "--figures",
+                "first" if args.figures else "none",
+                "--zupt",
+                args.zupt,
+                *force,
+            ]
+        )
         if rc:
             return rc
         ours = pd.read_csv(eval_dir / "agreement.csv")
@@ -77,33 +103,47 @@ def main(argv: list[str] | None = None) -> int:
 
 def print_comparison(ours: pd.DataFrame, truth) -> None:
     seed = pd.DataFrame(SEED_TABLE1, columns=SEED_COLUMNS)
-    merged = seed.merge(ours[SEED_COLUMNS + ["mae_mm", "icc"]], on=["side", "group"],
-                        suffixes=("_seed", ""), how="left")
-    print("\nTable 1 beside the seed's (eps = IMU - mocap, horizontal stride length; the seed's"
-          " eps sign as printed)\n")
-    head = (f"{'side':6s} {'group':12s} | {'N':>4s} {'R':>6s} {'eps mm':>7s} {'eps %':>6s}"
-            f" {'sd mm':>6s} {'sd %':>5s} | {'N':>4s} {'R':>6s} {'eps mm':>7s} {'eps %':>6s}"
-            f" {'sd mm':>6s} {'sd %':>5s} {'MAE mm':>7s} {'ICC':>6s}")
+    merged = seed.merge(
+        ours[SEED_COLUMNS + ["mae_mm", "icc"]],
+        on=["side", "group"],
+        suffixes=("_seed", ""),
+        how="left",
+    )
+    print(
+        "\nTable 1 beside the seed's (eps = IMU - mocap, horizontal stride length; the seed's"
+        " eps sign as printed)\n"
+    )
+    head = (
+        f"{'side':6s} {'group':12s} | {'N':>4s} {'R':>6s} {'eps mm':>7s} {'eps %':>6s}"
+        f" {'sd mm':>6s} {'sd %':>5s} | {'N':>4s} {'R':>6s} {'eps mm':>7s} {'eps %':>6s}"
+        f" {'sd mm':>6s} {'sd %':>5s} {'MAE mm':>7s} {'ICC':>6s}"
+    )
     print(f"{'':20s} | {'seed (Visi et al. 2017)':^37s} | {'gaitcal on the paper preset':^52s}")
     print(head)
     print("-" * len(head))
     for _, r in merged.iterrows():
+
         def f(v, w, nd):
             return f"{v:{w}.{nd}f}" if np.isfinite(v) else " " * (w - 1) + "-"
-        print(f"{r.side:6s} {r.group:12s} | {int(r.n_seed):4d} {f(r.r_seed, 6, 3)}"
-              f" {f(r.eps_mean_mm_seed, 7, 1)} {f(r.eps_mean_pct_seed, 6, 1)}"
-              f" {f(r.eps_sd_mm_seed, 6, 1)} {f(r.eps_sd_pct_seed, 5, 1)} |"
-              f" {int(r.n):4d} {f(r.r, 6, 3)} {f(r.eps_mean_mm, 7, 1)} {f(r.eps_mean_pct, 6, 1)}"
-              f" {f(r.eps_sd_mm, 6, 1)} {f(r.eps_sd_pct, 5, 1)} {f(r.mae_mm, 7, 1)}"
-              f" {f(r.icc, 6, 3)}")
+
+        print(
+            f"{r.side:6s} {r.group:12s} | {int(r.n_seed):4d} {f(r.r_seed, 6, 3)}"
+            f" {f(r.eps_mean_mm_seed, 7, 1)} {f(r.eps_mean_pct_seed, 6, 1)}"
+            f" {f(r.eps_sd_mm_seed, 6, 1)} {f(r.eps_sd_pct_seed, 5, 1)} |"
+            f" {int(r.n):4d} {f(r.r, 6, 3)} {f(r.eps_mean_mm, 7, 1)} {f(r.eps_mean_pct, 6, 1)}"
+            f" {f(r.eps_sd_mm, 6, 1)} {f(r.eps_sd_pct, 5, 1)} {f(r.mae_mm, 7, 1)}"
+            f" {f(r.icc, 6, 3)}"
+        )
     print("\nWhat the simulated devices get wrong (truth.json):")
     for dev_id, d in truth.devices.items():
         side = "left" if dev_id.endswith("L") else "right" if dev_id.endswith("R") else "?"
         acc = ", ".join(f"{s:.3f}" for s in d.acc_scale)
-        print(f"  {dev_id} ({side}): effective rate {d.fs_effective_hz:.3f} Hz"
-              f" ({d.rate_error_ppm:+.0f} ppm; double integration at the nominal rate scales"
-              f" lengths by {(d.fs_effective_hz / d.fs_nominal_hz) ** 2 - 1:+.2%}),"
-              f" accelerometer scale ({acc})")
+        print(
+            f"  {dev_id} ({side}): effective rate {d.fs_effective_hz:.3f} Hz"
+            f" ({d.rate_error_ppm:+.0f} ppm; double integration at the nominal rate scales"
+            f" lengths by {(d.fs_effective_hz / d.fs_nominal_hz) ** 2 - 1:+.2%}),"
+            f" accelerometer scale ({acc})"
+        )
     strides = truth.strides_in_capture()
     print(f"  strides inside the capture volume (truth): {strides}")
 

@@ -48,9 +48,23 @@ PHYSICAL_RANGES = {
 }
 DEVICE_KEYS = ("fs_effective_hz", "scale")
 #: Runtime settings recorded in ``provenance.settings`` and applied with the file.
-SETTING_KEYS = ("hp_cutoff_hz", "lp_cutoff_hz", "filter_edge", "ahrs", "kp_init", "kp_stance",
-                "kp_motion", "init_iterations", "init_rest_max_s", "zupt", "pivot_radius_m",
-                "pivot_axis", "ic_min_interval_s", "ic_rel_height", "ic_search_s")
+SETTING_KEYS = (
+    "hp_cutoff_hz",
+    "lp_cutoff_hz",
+    "filter_edge",
+    "ahrs",
+    "kp_init",
+    "kp_stance",
+    "kp_motion",
+    "init_iterations",
+    "init_rest_max_s",
+    "zupt",
+    "pivot_radius_m",
+    "pivot_axis",
+    "ic_min_interval_s",
+    "ic_rel_height",
+    "ic_search_s",
+)
 LEG_KEYS = ("stationary_threshold_m_s2",)
 
 
@@ -61,8 +75,10 @@ class FittedValue:
     reason: str | None = None
 
     def to_json(self) -> dict[str, Any]:
-        out: dict[str, Any] = {"value": float(self.value),
-                               "se": None if self.se is None else float(self.se)}
+        out: dict[str, Any] = {
+            "value": float(self.value),
+            "se": None if self.se is None else float(self.se),
+        }
         if self.reason or self.se is None:
             out["reason"] = self.reason or "not determined"
         return out
@@ -90,8 +106,10 @@ class Calibration:
                 s: {side: {k: v.to_json() for k, v in vals.items()} for side, vals in legs.items()}
                 for s, legs in self.wearers.items()
             },
-            "defaults": {side: {k: v.to_json() for k, v in vals.items()}
-                         for side, vals in self.defaults.items()},
+            "defaults": {
+                side: {k: v.to_json() for k, v in vals.items()}
+                for side, vals in self.defaults.items()
+            },
             "provenance": self.provenance,
         }
 
@@ -127,8 +145,10 @@ class Calibration:
                     "Calibrate this device, or pass --allow-other-devices to apply the "
                     f"per-side {side} values"
                 )
-            notes.append(f"device {device!r} is not in the calibration file: using the "
-                         f"per-side {side} values")
+            notes.append(
+                f"device {device!r} is not in the calibration file: using the "
+                f"per-side {side} values"
+            )
             for k in DEVICE_KEYS:
                 if k in self.defaults.get(side, {}):
                     changes[k] = self.defaults[side][k].value
@@ -152,8 +172,9 @@ def schema() -> dict[str, Any]:
 
 
 def _fv(obj: dict[str, Any]) -> FittedValue:
-    return FittedValue(float(obj["value"]), None if obj["se"] is None else float(obj["se"]),
-                       obj.get("reason"))
+    return FittedValue(
+        float(obj["value"]), None if obj["se"] is None else float(obj["se"]), obj.get("reason")
+    )
 
 
 def _check_range(src: str, where: str, key: str, v: FittedValue) -> None:
@@ -197,7 +218,9 @@ def calibration_from_dict(obj: Any, source: str = "calibration") -> Calibration:
             wearers[s][side] = {k: _fv(v) for k, v in vals.items()}
             for k, v in wearers[s][side].items():
                 _check_range(source, f"wearer {s!r} {side}", k, v)
-    defaults = {side: {k: _fv(v) for k, v in vals.items()} for side, vals in obj["defaults"].items()}
+    defaults = {
+        side: {k: _fv(v) for k, v in vals.items()} for side, vals in obj["defaults"].items()
+    }
     for side, vals in defaults.items():
         for k, v in vals.items():
             _check_range(source, f"default {side}", k, v)
@@ -212,7 +235,9 @@ def read_calibration(path: str | Path) -> Calibration:
     except FileNotFoundError:
         raise CalibrationError(f"'{p}': calibration file not found") from None
     except (UnicodeDecodeError, IsADirectoryError) as exc:
-        raise CalibrationError(f"'{p}': not a readable JSON calibration file ({exc.__class__.__name__})") from None
+        raise CalibrationError(
+            f"'{p}': not a readable JSON calibration file ({exc.__class__.__name__})"
+        ) from None
     try:
         obj = json.loads(text)
     except json.JSONDecodeError as exc:

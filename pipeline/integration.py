@@ -48,8 +48,11 @@ def _yaw_rate(q, g):
     for i in range(n):
         w, x, y, z = q[i, 0], q[i, 1], q[i, 2], q[i, 3]
         # third row of R(q) dotted with the body rate
-        out[i] = (2.0 * (x * z - w * y) * g[i, 0] + 2.0 * (y * z + w * x) * g[i, 1]
-                  + (w * w - x * x - y * y + z * z) * g[i, 2])
+        out[i] = (
+            2.0 * (x * z - w * y) * g[i, 0]
+            + 2.0 * (y * z + w * x) * g[i, 1]
+            + (w * w - x * x - y * y + z * z) * g[i, 2]
+        )
     return out
 
 
@@ -137,8 +140,11 @@ def integrate(
     n = acc_earth_m_s2.shape[0]
     dt = 1.0 / fs_hz
     stance = np.ascontiguousarray(stance, dtype=np.bool_)
-    vref = (np.zeros((n, 3)) if stance_velocity_m_s is None
-            else np.ascontiguousarray(stance_velocity_m_s, dtype=np.float64))
+    vref = (
+        np.zeros((n, 3))
+        if stance_velocity_m_s is None
+        else np.ascontiguousarray(stance_velocity_m_s, dtype=np.float64)
+    )
     v = _integrate(np.ascontiguousarray(acc_earth_m_s2, dtype=np.float64), stance, vref, dt)
     moving = runs(~stance)
     closed = moving[moving[:, 1] < n] if moving.size else moving.reshape(0, 2)

@@ -24,8 +24,13 @@ import numpy as np
 from .errors import InputError
 from .stance import runs
 
-__all__ = ["initial_rest", "initial_quaternion", "mahony", "estimate_orientation",
-           "OrientationInfo"]
+__all__ = [
+    "initial_rest",
+    "initial_quaternion",
+    "mahony",
+    "estimate_orientation",
+    "OrientationInfo",
+]
 
 
 class OrientationInfo(NamedTuple):
@@ -96,8 +101,9 @@ def _mahony_run(gyr, acc, stance, dt, kp_init, kp_stance, kp_motion, init_acc, i
     w, x, y, z = _mahony_init(init_acc, dt, kp_init, init_iterations)
     for t in range(n):
         kp = kp_stance if stance[t] else kp_motion
-        w, x, y, z = _mahony_step(w, x, y, z, gyr[t, 0], gyr[t, 1], gyr[t, 2],
-                                  acc[t, 0], acc[t, 1], acc[t, 2], kp, dt)
+        w, x, y, z = _mahony_step(
+            w, x, y, z, gyr[t, 0], gyr[t, 1], gyr[t, 2], acc[t, 0], acc[t, 1], acc[t, 2], kp, dt
+        )
         out[t, 0] = w
         out[t, 1] = x
         out[t, 2] = y
@@ -110,8 +116,14 @@ def initial_quaternion(
 ) -> np.ndarray:
     """The orientation :func:`mahony` starts from: ``init_iterations`` updates from the
     identity with gain ``kp_init`` on ``init_acc_m_s2`` and zero rate, ``(4,)``."""
-    return np.array(_mahony_init(np.ascontiguousarray(init_acc_m_s2, dtype=np.float64),
-                                 1.0 / fs_hz, float(kp_init), int(init_iterations)))
+    return np.array(
+        _mahony_init(
+            np.ascontiguousarray(init_acc_m_s2, dtype=np.float64),
+            1.0 / fs_hz,
+            float(kp_init),
+            int(init_iterations),
+        )
+    )
 
 
 def mahony(
@@ -161,9 +173,14 @@ def estimate_orientation(
     bias = gyr_rad_s[start:end].mean(axis=0)
     if method == "mahony":
         q = mahony(
-            acc_m_s2, gyr_rad_s - bias, fs_hz, stance,
+            acc_m_s2,
+            gyr_rad_s - bias,
+            fs_hz,
+            stance,
             init_acc_m_s2=acc_m_s2[start:end].mean(axis=0),
-            kp_init=kp_init, kp_stance=kp_stance, kp_motion=kp_motion,
+            kp_init=kp_init,
+            kp_stance=kp_stance,
+            kp_motion=kp_motion,
             init_iterations=init_iterations,
         )
     elif method == "vqf":

@@ -103,16 +103,26 @@ class LegParams:
             if not (np.isfinite(v) and v > 0):
                 raise InputError(f"parameter {name} must be a positive number, got {v!r}")
 
-        for name in ("stationary_threshold_m_s2", "scale", "hp_cutoff_hz", "lp_cutoff_hz",
-                     "ic_min_interval_s", "ic_rel_height", "ic_search_s", "init_rest_max_s",
-                     "pivot_radius_m"):
+        for name in (
+            "stationary_threshold_m_s2",
+            "scale",
+            "hp_cutoff_hz",
+            "lp_cutoff_hz",
+            "ic_min_interval_s",
+            "ic_rel_height",
+            "ic_search_s",
+            "init_rest_max_s",
+            "pivot_radius_m",
+        ):
             positive(name)
         if self.fs_effective_hz is not None:
             positive("fs_effective_hz")
         if self.ahrs not in AHRS_NAMES:
             raise InputError(f"parameter ahrs must be one of {AHRS_NAMES}, got {self.ahrs!r}")
         if self.filter_edge not in EDGE_MODES:
-            raise InputError(f"parameter filter_edge must be one of {EDGE_MODES}, got {self.filter_edge!r}")
+            raise InputError(
+                f"parameter filter_edge must be one of {EDGE_MODES}, got {self.filter_edge!r}"
+            )
         if self.zupt not in ZUPT_MODES:
             raise InputError(f"parameter zupt must be one of {ZUPT_MODES}, got {self.zupt!r}")
         if self.init_iterations < 0:

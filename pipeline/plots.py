@@ -39,8 +39,14 @@ def plot_trajectory(position_m: np.ndarray, contacts: np.ndarray, title: str = "
     return fig
 
 
-def plot_jerkage(acc_m_s2: np.ndarray, feature: np.ndarray, contacts: np.ndarray, fs_hz: float,
-                 stance: np.ndarray | None = None, title: str = ""):
+def plot_jerkage(
+    acc_m_s2: np.ndarray,
+    feature: np.ndarray,
+    contacts: np.ndarray,
+    fs_hz: float,
+    stance: np.ndarray | None = None,
+    title: str = "",
+):
     """Raw acceleration (g) and jerkage with the detected peaks (Fig. 5)."""
     t = np.arange(acc_m_s2.shape[0]) / fs_hz
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
@@ -49,8 +55,9 @@ def plot_jerkage(acc_m_s2: np.ndarray, feature: np.ndarray, contacts: np.ndarray
     ax1.set_ylabel("acceleration (g)")
     ax1.legend(loc="upper right", fontsize=8, ncol=3)
     if stance is not None:
-        ax1.fill_between(t, 0, 1, where=stance, transform=ax1.get_xaxis_transform(),
-                         color="0.85", label="stance")
+        ax1.fill_between(
+            t, 0, 1, where=stance, transform=ax1.get_xaxis_transform(), color="0.85", label="stance"
+        )
     ax2.plot(t, feature, lw=0.8, color="k")
     ax2.plot(t[contacts], feature[contacts], "r*", ms=8)
     ax2.set_ylabel("jerkage ((m/s^3)^2)")

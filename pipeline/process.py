@@ -22,7 +22,13 @@ from .params import LegParams
 from .stance import detect_stance, runs
 from .strides import Strides, extract_strides
 
-__all__ = ["LegResult", "process_leg", "walking_bouts", "SATURATION_ACC_M_S2", "SATURATION_GYR_RAD_S"]
+__all__ = [
+    "LegResult",
+    "process_leg",
+    "walking_bouts",
+    "SATURATION_ACC_M_S2",
+    "SATURATION_GYR_RAD_S",
+]
 
 #: Sensor ranges of the seed's bracelets (x-OSC: +-16 g, +-2000 deg/s); samples within
 #: 0.5 % of them count as saturated.
@@ -66,8 +72,15 @@ def pivot_vector(p: LegParams, acc_m_s2: np.ndarray, init_rest: tuple[int, int])
 
 def _process_bout(acc, gyr, stance, fs, p: LegParams, ic_feature: str):
     q, info = estimate_orientation(
-        acc, gyr, fs, stance, method=p.ahrs, kp_init=p.kp_init, kp_stance=p.kp_stance,
-        kp_motion=p.kp_motion, init_iterations=p.init_iterations,
+        acc,
+        gyr,
+        fs,
+        stance,
+        method=p.ahrs,
+        kp_init=p.kp_init,
+        kp_stance=p.kp_stance,
+        kp_motion=p.kp_motion,
+        init_iterations=p.init_iterations,
         init_rest_max_s=p.init_rest_max_s,
     )
     a_e = earth_acceleration(q, acc)
@@ -78,8 +91,14 @@ def _process_bout(acc, gyr, stance, fs, p: LegParams, ic_feature: str):
         vref = pivot_velocity(q, gyr_c, r_sensor)
     res = integrate(a_e, stance, fs, scale=p.scale, stance_velocity_m_s=vref)
     feat = jerkage(acc, fs) if ic_feature == "jerkage" else acc_magnitude_feature(acc, fs)
-    ic = initial_contacts(feat, stance, fs, min_interval_s=p.ic_min_interval_s,
-                          rel_height=p.ic_rel_height, search_s=p.ic_search_s)
+    ic = initial_contacts(
+        feat,
+        stance,
+        fs,
+        min_interval_s=p.ic_min_interval_s,
+        rel_height=p.ic_rel_height,
+        search_s=p.ic_search_s,
+    )
     yaw = np.cumsum(yaw_rate(q, gyr_c)) / fs
     return res, feat, ic, yaw
 
@@ -113,11 +132,18 @@ def process_leg(
     """
     n = acc_m_s2.shape[0]
     if n < 2 * max(1, int(fs_hz)):
-        raise InputError(f"recording too short: {n} samples at {fs_hz:g} Hz is under 2 s;"
-                         " at least two strides are needed")
-    stance, sinfo = detect_stance(acc_m_s2, fs_hz, params.stationary_threshold_m_s2,
-                                  hp_cutoff_hz=params.hp_cutoff_hz,
-                                  lp_cutoff_hz=params.lp_cutoff_hz, edge=params.filter_edge)
+        raise InputError(
+            f"recording too short: {n} samples at {fs_hz:g} Hz is under 2 s;"
+            " at least two strides are needed"
+        )
+    stance, sinfo = detect_stance(
+        acc_m_s2,
+        fs_hz,
+        params.stationary_threshold_m_s2,
+        hp_cutoff_hz=params.hp_cutoff_hz,
+        lp_cutoff_hz=params.lp_cutoff_hz,
+        edge=params.filter_edge,
+    )
     warnings = []
     if not stance.any():
         raise InputError(
@@ -126,8 +152,10 @@ def process_leg(
             "or check the units of the acceleration"
         )
     if max(sinfo.edge_deviation_m_s2) > 1.0:
-        warnings.append("recording starts or ends in motion: the stance high-pass baseline"
-                        " is set by moving samples")
+        warnings.append(
+            "recording starts or ends in motion: the stance high-pass baseline"
+            " is set by moving samples"
+        )
     bouts = walking_bouts(stance, fs_hz, bout_rest_s)
     position = np.empty((n, 3))
     feature = np.zeros(n)
@@ -142,8 +170,9 @@ def process_leg(
             warnings.append(f"samples {s}-{e}: a bout with no stance was skipped")
             bout_edges.append(e)
             continue
-        res, feat, ic, yaw_b = _process_bout(acc_m_s2[s:e], gyr_rad_s[s:e], stance[s:e],
-                                             fs_hz, params, ic_feature)
+        res, feat, ic, yaw_b = _process_bout(
+            acc_m_s2[s:e], gyr_rad_s[s:e], stance[s:e], fs_hz, params, ic_feature
+        )
         np.add(res.position_m, offset, out=position[s:e])
         offset = position[e - 1].copy()
         feature[s:e] = feat
@@ -155,12 +184,24 @@ def process_leg(
     ic_all = np.concatenate(contacts) if contacts else np.zeros(0, dtype=np.int64)
     sat = None
     lim_a, lim_g = 0.995 * SATURATION_ACC_M_S2, 0.995 * SATURATION_GYR_RAD_S
-    if (max(acc_m_s2.max(), -acc_m_s2.min()) >= lim_a
-            or max(gyr_rad_s.max(), -gyr_rad_s.min()) >= lim_g):
-        sat = ((np.abs(acc_m_s2) >= 0.995 * SATURATION_ACC_M_S2).any(axis=1)
-               | (np.abs(gyr_rad_s) >= 0.995 * SATURATION_GYR_RAD_S).any(axis=1))
-    strides = extract_strides(position, ic_all, stance, fs_hz, open_end=open_end,
-                              inserted=inserted, saturated=sat, yaw_rad=yaw, turn_deg=turn_deg)
+    if (
+        max(acc_m_s2.max(), -acc_m_s2.min()) >= lim_a
+        or max(gyr_rad_s.max(), -gyr_rad_s.min()) >= lim_g
+    ):
+        sat = (np.abs(acc_m_s2) >= 0.995 * SATURATION_ACC_M_S2).any(axis=1) | (
+            np.abs(gyr_rad_s) >= 0.995 * SATURATION_GYR_RAD_S
+        ).any(axis=1)
+    strides = extract_strides(
+        position,
+        ic_all,
+        stance,
+        fs_hz,
+        open_end=open_end,
+        inserted=inserted,
+        saturated=sat,
+        yaw_rad=yaw,
+        turn_deg=turn_deg,
+    )
     if len(bouts) > 1 and strides.n:  # a stride across a bout boundary is not trusted
         cross = np.zeros(strides.n, dtype=bool)
         for b in bout_edges[:-1]:
@@ -170,5 +211,6 @@ def process_leg(
             for f, c in zip(strides.flags, cross, strict=True)
         )
         strides = strides._replace(flags=flags)
-    return LegResult(strides, ic_all, position, stance, feature, float(fs_hz), bouts,
-                     tuple(warnings))
+    return LegResult(
+        strides, ic_all, position, stance, feature, float(fs_hz), bouts, tuple(warnings)
+    )

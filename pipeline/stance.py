@@ -41,7 +41,15 @@ from scipy import signal
 
 from .constants import STANDARD_GRAVITY_M_S2
 
-__all__ = ["butter1", "filtfilt", "rest_level", "filtered_magnitude", "detect_stance", "StanceInfo", "runs"]
+__all__ = [
+    "butter1",
+    "filtfilt",
+    "rest_level",
+    "filtered_magnitude",
+    "detect_stance",
+    "StanceInfo",
+    "runs",
+]
 
 
 def butter1(cutoff_hz: float, fs_hz: float, kind: str) -> tuple[np.ndarray, np.ndarray]:
@@ -154,11 +162,14 @@ def detect_stance(
     threshold_m_s2:
         Stance where the filtered magnitude deviation is below it (seed: 0.05 g).
     """
-    m = filtered_magnitude(acc_m_s2, fs_hz, hp_cutoff_hz=hp_cutoff_hz,
-                           lp_cutoff_hz=lp_cutoff_hz, edge=edge)
+    m = filtered_magnitude(
+        acc_m_s2, fs_hz, hp_cutoff_hz=hp_cutoff_hz, lp_cutoff_hz=lp_cutoff_hz, edge=edge
+    )
     k = max(1, int(round(0.1 * fs_hz)))
-    dev = tuple(float(np.mean(np.abs(np.linalg.norm(end, axis=1) - STANDARD_GRAVITY_M_S2)))
-                for end in (acc_m_s2[:k], acc_m_s2[-k:]))
+    dev = tuple(
+        float(np.mean(np.abs(np.linalg.norm(end, axis=1) - STANDARD_GRAVITY_M_S2)))
+        for end in (acc_m_s2[:k], acc_m_s2[-k:])
+    )
     return m < threshold_m_s2, StanceInfo(m, dev)
 
 

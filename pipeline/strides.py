@@ -96,11 +96,13 @@ def extract_strides(
     edge = i1 >= end
     gap = any_in(inserted)
     sat = any_in(saturated)
-    turn = (np.abs(yaw_rad[i1] - yaw_rad[i0]) > np.deg2rad(turn_deg)) if yaw_rad is not None \
+    turn = (
+        (np.abs(yaw_rad[i1] - yaw_rad[i0]) > np.deg2rad(turn_deg))
+        if yaw_rad is not None
         else np.zeros(i0.size, dtype=bool)
+    )
     long = duration > 1.6 * med
-    marks = (("edge", edge), ("gap", gap), ("saturated", sat), ("turn", turn),
-             ("no_stance", long))
+    marks = (("edge", edge), ("gap", gap), ("saturated", sat), ("turn", turn), ("no_stance", long))
     flags = [""] * i0.size
     for k in np.flatnonzero(edge | gap | sat | turn | long):
         flags[k] = ";".join(name for name, m in marks if m[k])

@@ -32,15 +32,41 @@ __all__ = [
 ]
 
 STRIDE_COLUMNS = [
-    "subject", "trial", "side", "stride", "i_start", "i_end", "t_start_s", "t_end_s",
-    "length_m", "length_horizontal_m", "duration_s", "stance_s", "swing_s", "speed_m_s",
+    "subject",
+    "trial",
+    "side",
+    "stride",
+    "i_start",
+    "i_end",
+    "t_start_s",
+    "t_end_s",
+    "length_m",
+    "length_horizontal_m",
+    "duration_s",
+    "stance_s",
+    "swing_s",
+    "speed_m_s",
     "flags",
 ]
 TRIAL_COLUMNS = [
-    "subject", "trial", "side", "device", "n_strides", "n_flagged", "final_displacement_m",
-    "start_to_end_horizontal_m", "mean_stride_length_m", "stride_length_cv",
-    "stride_time_cv", "walking_speed_m_s", "fs_used_hz", "fs_source",
-    "stationary_threshold_m_s2", "scale", "cadence_steps_min", "left_right_ratio",
+    "subject",
+    "trial",
+    "side",
+    "device",
+    "n_strides",
+    "n_flagged",
+    "final_displacement_m",
+    "start_to_end_horizontal_m",
+    "mean_stride_length_m",
+    "stride_length_cv",
+    "stride_time_cv",
+    "walking_speed_m_s",
+    "fs_used_hz",
+    "fs_source",
+    "stationary_threshold_m_s2",
+    "scale",
+    "cadence_steps_min",
+    "left_right_ratio",
     "symmetry_index_pct",
 ]
 
@@ -101,17 +127,22 @@ def process_trial(
         params = base
         if calibration is not None:
             params, notes = calibration.leg_params(
-                subject=trial.subject, side=rec.side, device=rec.device, base=base,
+                subject=trial.subject,
+                side=rec.side,
+                device=rec.device,
+                base=base,
                 allow_other_devices=allow_other_devices,
             )
         fs, source = resolve_rate(rec, params, fs_option)
         inserted = _long_gaps(rec.rows() < 0, fs) if rec.row_index is not None else None
         try:
-            result = process_leg(rec.acc_m_s2, rec.gyr_rad_s, fs, params, inserted=inserted,
-                                 ic_feature=ic_feature)
+            result = process_leg(
+                rec.acc_m_s2, rec.gyr_rad_s, fs, params, inserted=inserted, ic_feature=ic_feature
+            )
         except InputError as exc:
-            raise InputError(f"'{rec.source or trial.subject}' ({trial.subject}/{trial.trial} "
-                             f"{rec.side}): {exc}") from None
+            raise InputError(
+                f"'{rec.source or trial.subject}' ({trial.subject}/{trial.trial} {rec.side}): {exc}"
+            ) from None
         legs[rec.side] = LegRun(rec, params, fs, source, result, tuple(notes) + result.warnings)
     return TrialRun(trial, legs)
 
@@ -146,23 +177,27 @@ def strides_table(runs: Iterable[TrialRun]) -> pd.DataFrame:
         for side, leg in run.legs.items():
             s = leg.result.strides
             rows = leg.recording.rows()
-            frames.append(pd.DataFrame({
-                "subject": run.trial.subject,
-                "trial": run.trial.trial,
-                "side": side,
-                "stride": np.arange(s.n),
-                "i_start": rows[s.i_start],
-                "i_end": rows[s.i_end],
-                "t_start_s": s.i_start / leg.fs_hz,
-                "t_end_s": s.i_end / leg.fs_hz,
-                "length_m": s.length_m,
-                "length_horizontal_m": s.length_horizontal_m,
-                "duration_s": s.duration_s,
-                "stance_s": s.stance_s,
-                "swing_s": s.swing_s,
-                "speed_m_s": s.speed_m_s,
-                "flags": list(s.flags),
-            }))
+            frames.append(
+                pd.DataFrame(
+                    {
+                        "subject": run.trial.subject,
+                        "trial": run.trial.trial,
+                        "side": side,
+                        "stride": np.arange(s.n),
+                        "i_start": rows[s.i_start],
+                        "i_end": rows[s.i_end],
+                        "t_start_s": s.i_start / leg.fs_hz,
+                        "t_end_s": s.i_end / leg.fs_hz,
+                        "length_m": s.length_m,
+                        "length_horizontal_m": s.length_horizontal_m,
+                        "duration_s": s.duration_s,
+                        "stance_s": s.stance_s,
+                        "swing_s": s.swing_s,
+                        "speed_m_s": s.speed_m_s,
+                        "flags": list(s.flags),
+                    }
+                )
+            )
     if not frames:
         return pd.DataFrame(columns=STRIDE_COLUMNS)
     return pd.concat(frames, ignore_index=True)[STRIDE_COLUMNS]
@@ -193,16 +228,20 @@ def trials_table(runs: Iterable[TrialRun]) -> pd.DataFrame:
                 "mean_stride_length_m": float(np.mean(s.length_m[ok])) if ok.any() else np.nan,
                 "stride_length_cv": _cv(s.length_m[ok]),
                 "stride_time_cv": _cv(s.duration_s[ok]),
-                "walking_speed_m_s": (float(s.length_m[ok].sum() / s.duration_s[ok].sum())
-                                      if ok.any() else np.nan),
+                "walking_speed_m_s": (
+                    float(s.length_m[ok].sum() / s.duration_s[ok].sum()) if ok.any() else np.nan
+                ),
                 "fs_used_hz": leg.fs_hz,
                 "fs_source": leg.fs_source,
                 "stationary_threshold_m_s2": leg.params.stationary_threshold_m_s2,
                 "scale": leg.params.scale,
                 "_durations": s.duration_s[ok],
             }
-        both = {"cadence_steps_min": np.nan, "left_right_ratio": np.nan,
-                "symmetry_index_pct": np.nan}
+        both = {
+            "cadence_steps_min": np.nan,
+            "left_right_ratio": np.nan,
+            "symmetry_index_pct": np.nan,
+        }
         if set(per_leg) == {"left", "right"} and run.trial.synchronised:
             d = np.concatenate([per_leg["left"]["_durations"], per_leg["right"]["_durations"]])
             if d.size:

@@ -123,7 +123,9 @@ class LegRecording:
         if self.fs_nominal_hz is not None and not (
             np.isfinite(self.fs_nominal_hz) and self.fs_nominal_hz > 0
         ):
-            raise InputError(f"{src}: nominal rate must be a positive number, got {self.fs_nominal_hz}")
+            raise InputError(
+                f"{src}: nominal rate must be a positive number, got {self.fs_nominal_hz}"
+            )
         object.__setattr__(self, "acc_m_s2", _readonly(acc))
         object.__setattr__(self, "gyr_rad_s", _readonly(gyr))
         n = acc.shape[0]
@@ -132,7 +134,9 @@ class LegRecording:
             if t.shape != (n,):
                 raise InputError(f"{src}: time_s must have shape ({n},), got {t.shape}")
             if not np.isfinite(t).all():
-                raise InputError(f"{src}: time stamps are not finite at sample {int(np.argmax(~np.isfinite(t)))}")
+                raise InputError(
+                    f"{src}: time stamps are not finite at sample {int(np.argmax(~np.isfinite(t)))}"
+                )
             if n > 1 and not (np.diff(t) > 0).all():
                 i = int(np.argmax(~(np.diff(t) > 0))) + 1
                 raise InputError(
@@ -144,7 +148,9 @@ class LegRecording:
             if r.shape != (n,):
                 raise InputError(f"{src}: row_index must have shape ({n},), got {r.shape}")
             object.__setattr__(self, "row_index", _readonly(r))
-        object.__setattr__(self, "fs_nominal_hz", None if self.fs_nominal_hz is None else float(self.fs_nominal_hz))
+        object.__setattr__(
+            self, "fs_nominal_hz", None if self.fs_nominal_hz is None else float(self.fs_nominal_hz)
+        )
 
     @property
     def n_samples(self) -> int:
@@ -196,7 +202,9 @@ class MocapRecording:
             dup = sorted({m for m in names if names.count(m) > 1})
             raise InputError(f"{src}: marker names are not unique: {dup}")
         if np.isinf(pos).any():
-            raise InputError(f"{src}: marker positions contain inf; use NaN or an empty cell for gaps")
+            raise InputError(
+                f"{src}: marker positions contain inf; use NaN or an empty cell for gaps"
+            )
         if not (np.isfinite(self.fs_hz) and self.fs_hz > 0):
             raise InputError(f"{src}: mocap rate must be a positive number, got {self.fs_hz}")
         if self.up not in ("x", "y", "z"):
@@ -273,7 +281,9 @@ class Trial:
             )
         for side, link in self.mocap_links.items():
             if side not in SIDES:
-                raise InputError(f"trial {self.subject}/{self.trial}: mocap link for unknown side {side!r}")
+                raise InputError(
+                    f"trial {self.subject}/{self.trial}: mocap link for unknown side {side!r}"
+                )
             if self.mocap is not None:
                 for m in link.markers:
                     self.mocap.marker(m)

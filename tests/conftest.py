@@ -23,7 +23,9 @@ def shared_file(relative: str) -> Path:
     """Path of a real recording, or skip the test with the reason."""
     path = SHARED_DATA / relative
     if not path.exists():
-        pytest.skip(f"real recording {relative} not found under {SHARED_DATA} (../shared/data is absent)")
+        pytest.skip(
+            f"real recording {relative} not found under {SHARED_DATA} (../shared/data is absent)"
+        )
     return path
 
 
@@ -47,5 +49,9 @@ BLOCK_JAX = textwrap.dedent(
 def run_without_jax(code: str, timeout: float | None = None) -> subprocess.CompletedProcess:
     """Run ``code`` in a fresh interpreter where importing JAX (or equinox, optimistix)
     raises ImportError."""
-    return subprocess.run([sys.executable, "-c", BLOCK_JAX + textwrap.dedent(code)],
-                          capture_output=True, text=True, timeout=timeout)
+    return subprocess.run(
+        [sys.executable, "-c", BLOCK_JAX + textwrap.dedent(code)],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )

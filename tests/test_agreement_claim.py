@@ -41,11 +41,17 @@ def test_claim_table_counts_every_true_contact_once(table):
     n = {"healthy": 0, "paretic": 0, "non-paretic": 0}
     for st in sim.trials:
         for side, lt in st.truth.legs.items():
-            cls = ("healthy" if st.truth.group != "hemiparetic"
-                   else "paretic" if side == st.truth.paretic_side else "non-paretic")
+            cls = (
+                "healthy"
+                if st.truth.group != "hemiparetic"
+                else "paretic"
+                if side == st.truth.paretic_side
+                else "non-paretic"
+            )
             n[cls] += lt.ic_time_s.size
     assert set(zip(table.leg, table.feature, strict=True)) == {
-        (leg, f) for leg in n for f in ("jerkage", "acc")}
+        (leg, f) for leg in n for f in ("jerkage", "acc")
+    }
     for _, r in table.iterrows():
         assert r.n_true == n[r.leg]
         assert r.tp + r.fn == r.n_true and r.tp + r.fp == r.n_detected

@@ -63,19 +63,31 @@ def truth_leg_run(st, side: str) -> LegRun:
     d = pos[ic[1:]] - pos[ic[:-1]]
     fs = rec.fs_nominal_hz
     z = np.zeros(ic.size - 1)
-    strides = Strides(ic[:-1], ic[1:], np.linalg.norm(d, axis=1), np.linalg.norm(d[:, :2], axis=1),
-                      (ic[1:] - ic[:-1]) / fs, z, z, z, ("",) * (ic.size - 1))
+    strides = Strides(
+        ic[:-1],
+        ic[1:],
+        np.linalg.norm(d, axis=1),
+        np.linalg.norm(d[:, :2], axis=1),
+        (ic[1:] - ic[:-1]) / fs,
+        z,
+        z,
+        z,
+        ("",) * (ic.size - 1),
+    )
     n = rec.n_samples
-    result = LegResult(strides, ic, pos, np.zeros(n, dtype=bool), np.zeros(n), fs,
-                       np.array([[0, n]]), ())
+    result = LegResult(
+        strides, ic, pos, np.zeros(n, dtype=bool), np.zeros(n), fs, np.array([[0, n]]), ()
+    )
     return LegRun(rec, LegParams(), fs, "nominal", result)
 
 
 @pytest.fixture(scope="module")
 def perfect(sim):
     """``[(SimTrial, {side: LegMatch})]`` for every trial, perfect-IMU legs."""
-    return [(st, {side: match_leg(st.trial, truth_leg_run(st, side)) for side in ("left", "right")})
-            for st in sim.trials]
+    return [
+        (st, {side: match_leg(st.trial, truth_leg_run(st, side)) for side in ("left", "right")})
+        for st in sim.trials
+    ]
 
 
 @pytest.fixture(scope="module")
@@ -99,13 +111,20 @@ def _same_instants(st, m: LegMatch):
     k = np.flatnonzero(m.included)
     p0 = lt.plate_state(_true_times_s(lt, rec, m.i_start[k])).position_m
     p1 = lt.plate_state(_true_times_s(lt, rec, m.i_end[k])).position_m
-    return (m.imu_length_horizontal_m[k], m.ref_length_horizontal_m[k],
-            np.linalg.norm((p1 - p0)[:, :2], axis=1))
+    return (
+        m.imu_length_horizontal_m[k],
+        m.ref_length_horizontal_m[k],
+        np.linalg.norm((p1 - p0)[:, :2], axis=1),
+    )
 
 
 def _pooled(perfect, side=None):
-    parts = [_same_instants(st, m) for st, ms in perfect for s, m in ms.items()
-             if side is None or s == side]
+    parts = [
+        _same_instants(st, m)
+        for st, ms in perfect
+        for s, m in ms.items()
+        if side is None or s == side
+    ]
     return tuple(np.concatenate(x) for x in zip(*parts, strict=True))
 
 
@@ -122,8 +141,9 @@ def test_truth_file_statistics_equal_the_mocaps_read_from_files(sim, tmp_path):
         for side, link in t.mocap_links.items():
             lt = tt.legs[side]
             track = plate_track(t.mocap, link.markers)
-            r = reference_strides(track, lt.ic_time_s[:-1] + link.offset_s,
-                                  lt.ic_time_s[1:] + link.offset_s)
+            r = reference_strides(
+                track, lt.ic_time_s[:-1] + link.offset_s, lt.ic_time_s[1:] + link.offset_s
+            )
             # every stride the truth says is seen whole by all four markers is captured
             assert not (lt.stride_in_capture & ~r.captured).any()
             n_truth_capture += int(lt.stride_in_capture.sum())
@@ -225,9 +245,17 @@ def _with_mocap(trial, positions=None, frames=None):
     t = m.time_s
     if frames is not None:
         pos, t = pos[frames], t[frames]
-    return dataclasses.replace(trial, mocap=MocapRecording(
-        positions_m=pos, marker_names=m.marker_names, fs_hz=m.fs_hz, time_s=t, up=m.up,
-        source="mocap/S01_T01.csv"))
+    return dataclasses.replace(
+        trial,
+        mocap=MocapRecording(
+            positions_m=pos,
+            marker_names=m.marker_names,
+            fs_hz=m.fs_hz,
+            time_s=t,
+            up=m.up,
+            source="mocap/S01_T01.csv",
+        ),
+    )
 
 
 def test_missing_offset_is_estimated_and_said(hemi):
@@ -260,15 +288,17 @@ def test_partial_overlap_is_handled_and_reported(hemi):
     # one clock for both (the cross-correlated rate would move with the data it sees)
     full = match_leg(st.trial, legs["left"], clock="leg")
     n = st.trial.mocap.n_frames
-    cut = match_leg(_with_mocap(st.trial, frames=slice(0, int(0.55 * n))), legs["left"],
-                    clock="leg")
+    cut = match_leg(
+        _with_mocap(st.trial, frames=slice(0, int(0.55 * n))), legs["left"], clock="leg"
+    )
     assert cut.coverage < 0.7 and any("partial overlap" in x for x in cut.notes)
     assert 0 < cut.captured.sum() < full.captured.sum()
     assert not (cut.captured & ~full.captured).any()
     both = cut.captured
     # the same strides get the same reference, up to the spline's end condition
-    assert np.allclose(cut.ref_length_horizontal_m[both], full.ref_length_horizontal_m[both],
-                       atol=1e-4)
+    assert np.allclose(
+        cut.ref_length_horizontal_m[both], full.ref_length_horizontal_m[both], atol=1e-4
+    )
 
 
 def test_marker_missing_for_the_whole_trial_is_refused(hemi):
@@ -313,7 +343,8 @@ def test_command_writes_the_tables_and_figures(sim, tmp_path):
     assert set(STRIDE_COLUMNS) | {"ref_length_m", "eps_mm", "included"} <= set(strides.columns)
     assert list(table.columns) == AGREEMENT_COLUMNS
     assert list(zip(table.side, table.group, strict=True)) == [
-        (s, g) for s in ("left", "right", "both") for g in ("healthy", "hemiparetic", "all")]
+        (s, g) for s in ("left", "right", "both") for g in ("healthy", "hemiparetic", "all")
+    ]
     inc = strides[strides.included]
     assert table.set_index(["side", "group"]).loc[("both", "all"), "n"] == len(inc)
     assert inc["flags"].isna().all() and inc.ref_length_m.notna().all()
@@ -322,13 +353,32 @@ def test_command_writes_the_tables_and_figures(sim, tmp_path):
     assert len(pd.read_csv(out / "contacts.csv")) == 2 * len(sim.trials)
     pngs = {p.name: p for p in (out / "figures").glob("*.png")}
     assert set(pngs) == {"H01_agreement.png", "S01_agreement.png"} | {
-        f"{s}_T01_{side}_{kind}.png" for s in ("H01", "S01") for side in ("left", "right")
-        for kind in ("trajectory", "jerkage")}
+        f"{s}_T01_{side}_{kind}.png"
+        for s in ("H01", "S01")
+        for side in ("left", "right")
+        for kind in ("trajectory", "jerkage")
+    }
     assert all(p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in pngs.values())
     # an existing output is refused, then overwritten with --force
     assert main(["evaluate", str(manifest), "--out", str(out), "--figures", "none"]) == 2
-    assert main(["evaluate", str(manifest), "--out", str(out), "--figures", "none",
-                 "--force", "--length", "3d", "--offset", "xcorr"]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                str(manifest),
+                "--out",
+                str(out),
+                "--figures",
+                "none",
+                "--force",
+                "--length",
+                "3d",
+                "--offset",
+                "xcorr",
+            ]
+        )
+        == 0
+    )
     t3 = pd.read_csv(out / "agreement.csv")
     assert (t3.length == "3d").all()
     assert (pd.read_csv(out / "contacts.csv").offset_source == "xcorr").all()

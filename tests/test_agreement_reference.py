@@ -50,7 +50,9 @@ def motion(t):
     x = V_WALK * t + V_WALK / w * np.sin(w * t)
     pos = np.column_stack([x, 0.1 + 0.01 * np.sin(w * t), 0.35 + 0.02 * np.cos(w * t)])
     theta = 0.6 * np.sin(w * t)
-    rot = Rotation.from_rotvec(np.column_stack([0.05 * np.sin(w * t), -theta, 0.03 * np.cos(w * t)]))
+    rot = Rotation.from_rotvec(
+        np.column_stack([0.05 * np.sin(w * t), -theta, 0.03 * np.cos(w * t)])
+    )
     return pos, rot
 
 
@@ -59,22 +61,32 @@ def mocap(t, noise_m=0.0, seed=0):
     mk = pos[:, None, :] + np.stack([rot.apply(p) for p in PLATE], axis=1)
     if noise_m:
         mk = mk + noise_m * np.random.default_rng(seed).standard_normal(mk.shape)
-    return MocapRecording(positions_m=mk, marker_names=NAMES, fs_hz=FS, time_s=t, source="synthetic.csv")
+    return MocapRecording(
+        positions_m=mk, marker_names=NAMES, fs_hz=FS, time_s=t, source="synthetic.csv"
+    )
 
 
 def with_nan(rec, frames, markers):
     p = np.array(rec.positions_m)
     p[np.ix_(np.atleast_1d(frames), np.atleast_1d(markers))] = np.nan
-    return MocapRecording(positions_m=p, marker_names=rec.marker_names, fs_hz=rec.fs_hz,
-                          time_s=rec.time_s, source=rec.source)
+    return MocapRecording(
+        positions_m=p,
+        marker_names=rec.marker_names,
+        fs_hz=rec.fs_hz,
+        time_s=rec.time_s,
+        source=rec.source,
+    )
 
 
 T = np.arange(0, 6.0, 1 / FS)
 
 
 @settings(max_examples=30, deadline=None)
-@given(st.lists(st.floats(-np.pi, np.pi), min_size=3, max_size=3),
-       st.lists(st.floats(-2, 2), min_size=3, max_size=3), st.integers(0, 2**31 - 1))
+@given(
+    st.lists(st.floats(-np.pi, np.pi), min_size=3, max_size=3),
+    st.lists(st.floats(-2, 2), min_size=3, max_size=3),
+    st.integers(0, 2**31 - 1),
+)
 def test_kabsch_recovers_a_rigid_transform_like_scipy(rotvec, shift, seed):
     r = Rotation.from_rotvec(rotvec)
     body = np.random.default_rng(seed).normal(0, 0.05, (5, 3))
@@ -125,8 +137,8 @@ def test_rebuilt_point_with_marker_noise_stays_within_the_noise():
 
 
 def test_short_gap_is_filled_long_gap_is_excluded_and_reported():
-    short = np.arange(200, 206)              # 6 frames = 0.06 s <= MAX_GAP_S
-    long_ = np.arange(350, 380)              # 30 frames = 0.3 s
+    short = np.arange(200, 206)  # 6 frames = 0.06 s <= MAX_GAP_S
+    long_ = np.arange(350, 380)  # 30 frames = 0.3 s
     rec = with_nan(with_nan(mocap(T), short, [0, 1, 2, 3]), long_, [0, 1, 2])
     tr = plate_track(rec, NAMES)
     pos, _ = motion(T)

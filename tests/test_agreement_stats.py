@@ -26,8 +26,12 @@ from pipeline.agreement.stats import (
 )
 
 # Bland & Altman 1986, Table 1: first reading of each meter (l/min)
-WRIGHT = np.array([494, 395, 516, 434, 476, 557, 413, 442, 650, 433, 417, 656, 267, 478, 178, 423, 427.0])
-MINI = np.array([512, 430, 520, 428, 500, 600, 364, 380, 658, 445, 432, 626, 260, 477, 259, 350, 451.0])
+WRIGHT = np.array(
+    [494, 395, 516, 434, 476, 557, 413, 442, 650, 433, 417, 656, 267, 478, 178, 423, 427.0]
+)
+MINI = np.array(
+    [512, 430, 520, 428, 500, 600, 364, 380, 658, 445, 432, 626, 260, 477, 259, 350, 451.0]
+)
 
 
 def test_bland_altman_1986_values():
@@ -69,8 +73,13 @@ def test_icc_against_pingouin(seed):
     pg = pytest.importorskip("pingouin")
     imu, ref = _fixed(seed, n=25 + 5 * seed)
     n = imu.size
-    long = pd.DataFrame({"stride": np.r_[np.arange(n), np.arange(n)],
-                         "system": ["imu"] * n + ["mocap"] * n, "length": np.r_[imu, ref]})
+    long = pd.DataFrame(
+        {
+            "stride": np.r_[np.arange(n), np.arange(n)],
+            "system": ["imu"] * n + ["mocap"] * n,
+            "length": np.r_[imu, ref],
+        }
+    )
     table = pg.intraclass_corr(long, targets="stride", raters="system", ratings="length")
     row = table.set_index("Type").loc["ICC(A,1)"]
     icc, lo, hi = icc_a1(imu, ref)
@@ -99,8 +108,10 @@ def test_small_samples_give_nan_not_errors():
 
 
 @settings(max_examples=40, deadline=None)
-@given(st.lists(st.tuples(st.floats(0.3, 2.0), st.floats(-0.2, 0.2)), min_size=3, max_size=30),
-       st.floats(-0.5, 0.5))
+@given(
+    st.lists(st.tuples(st.floats(0.3, 2.0), st.floats(-0.2, 0.2)), min_size=3, max_size=30),
+    st.floats(-0.5, 0.5),
+)
 def test_shifting_both_keeps_mm_discrepancies(pairs, shift):
     ref = np.array([p[0] for p in pairs])
     imu = ref + np.array([p[1] for p in pairs])
@@ -118,9 +129,17 @@ def _strides():
     for group, n in (("healthy", 12), ("hemiparetic", 15)):
         for side in ("left", "right"):
             ref = rng.normal(1.0, 0.1, n)
-            rows.append(pd.DataFrame({"side": side, "group": group, "ref_m": ref,
-                                      "imu_m": ref * (1.01 if side == "left" else 0.96),
-                                      "included": np.arange(n) % 5 != 0}))
+            rows.append(
+                pd.DataFrame(
+                    {
+                        "side": side,
+                        "group": group,
+                        "ref_m": ref,
+                        "imu_m": ref * (1.01 if side == "left" else 0.96),
+                        "included": np.arange(n) % 5 != 0,
+                    }
+                )
+            )
     return pd.concat(rows, ignore_index=True)
 
 
@@ -129,13 +148,16 @@ def test_table_layout_counts_and_rows_match_direct_computation():
     t = agreement_table(df)
     assert list(t.columns) == AGREEMENT_COLUMNS
     assert list(zip(t.side, t.group, strict=True)) == [
-        (s, g) for s in ("left", "right", "both") for g in ("healthy", "hemiparetic", "all")]
+        (s, g) for s in ("left", "right", "both") for g in ("healthy", "hemiparetic", "all")
+    ]
     inc = df[df.included]
     for _, row in t.iterrows():
         sel = inc if row.side == "both" else inc[inc.side == row.side]
         sel = sel if row.group == "all" else sel[sel.group == row.group]
         assert row.n == len(sel)
-        assert row.eps_mean_pct == pytest.approx(agreement(sel.imu_m.values, sel.ref_m.values).eps_mean_pct)
+        assert row.eps_mean_pct == pytest.approx(
+            agreement(sel.imu_m.values, sel.ref_m.values).eps_mean_pct
+        )
     left = t[(t.side == "left") & (t.group == "all")].iloc[0]
     right = t[(t.side == "right") & (t.group == "all")].iloc[0]
     assert left.eps_mean_pct == pytest.approx(1.0)

@@ -55,8 +55,9 @@ def test_export_reproduces_the_fit_in_the_runtime(sim, mocap_fit, tmp_path):
     back = read_calibration(path)
     assert mocap_fit.parity_max_mm < 1e-3
     for leg, lengths in zip(mocap_fit.legs, mocap_fit.lengths_m, strict=True):
-        p, notes = back.leg_params(subject=leg.trial.subject, side=leg.recording.side,
-                                   device=leg.recording.device)
+        p, notes = back.leg_params(
+            subject=leg.trial.subject, side=leg.recording.side, device=leg.recording.device
+        )
         r = process_leg(leg.recording.acc_m_s2, leg.recording.gyr_rad_s, p.fs_effective_hz, p)
         d = np.abs(r.strides.length_horizontal_m - lengths)
         assert np.median(d) < 1e-3 and d.max() < 5e-3
@@ -86,8 +87,9 @@ def test_objective_parsing_and_refusals(sim):
         with pytest.raises(InputError):
             parse_objectives(bad)
     s, study = sim
-    no_mocap = Study(tuple(Trial(t.subject, t.trial, left=t.left, right=t.right)
-                           for t in study.trials))
+    no_mocap = Study(
+        tuple(Trial(t.subject, t.trial, left=t.left, right=t.right) for t in study.trials)
+    )
     with pytest.raises(FitError, match="mocap"):
         calibrate(no_mocap, CalibrationSpec({"mocap": 1.0}))
     with pytest.raises(FitError, match="loop"):
@@ -102,8 +104,9 @@ def _cut(rec):
 
     # standing still only: the runtime finds no stride
     n = int(3 * rec.fs_nominal_hz)
-    return LegRecording(rec.acc_m_s2[:n], rec.gyr_rad_s[:n], rec.fs_nominal_hz, rec.side,
-                        device=rec.device)
+    return LegRecording(
+        rec.acc_m_s2[:n], rec.gyr_rad_s[:n], rec.fs_nominal_hz, rec.side, device=rec.device
+    )
 
 
 def test_cli_bad_input(tmp_path, capsys, sim):
@@ -115,11 +118,19 @@ def test_cli_bad_input(tmp_path, capsys, sim):
     out.write_text("{}")
     assert main(["calibrate", str(manifest), "--objective", "mocap", "--out", str(out)]) == 2
     assert "--force" in capsys.readouterr().err
-    assert main(["calibrate", str(manifest), "--objective", "wrong", "--out",
-                 str(tmp_path / "c2.json")]) == 2
+    assert (
+        main(
+            ["calibrate", str(manifest), "--objective", "wrong", "--out", str(tmp_path / "c2.json")]
+        )
+        == 2
+    )
     assert "unknown objective" in capsys.readouterr().err
-    assert main(["calibrate", str(manifest), "--objective", "loop", "--out",
-                 str(tmp_path / "c3.json")]) == 2
+    assert (
+        main(
+            ["calibrate", str(manifest), "--objective", "loop", "--out", str(tmp_path / "c3.json")]
+        )
+        == 2
+    )
     assert not (tmp_path / "c3.json").exists()
 
 
@@ -151,8 +162,9 @@ def test_padding_to_larger_slots_leaves_the_residuals_unchanged(sim):
 
     spec = CalibrationSpec({"mocap": 1.0})
     own = initial_problem(sim[1].trials, spec)
-    big = initial_problem(sim[1].trials, spec, n_buffer=own.n_buffer + 1024,
-                          n_contacts=own.n_contacts + 8)
+    big = initial_problem(
+        sim[1].trials, spec, n_buffer=own.n_buffer + 1024, n_contacts=own.n_contacts + 8
+    )
     assert big.batch.data.acc.shape[1] == own.n_buffer + 1024
     n_free = int(own.problem.free.sum())
     for u in (np.zeros(n_free), np.linspace(-0.3, 0.3, n_free)):

@@ -23,17 +23,32 @@ from pipeline.params import LegParams
 def _cal(fs=256.3, scale=0.97, thr=0.6):
     return Calibration(
         devices={
-            "BR01-L": {"side": "left", "fs_effective_hz": FittedValue(fs, 0.01),
-                       "scale": FittedValue(1.0, None, "anchored: reference leg")},
-            "BR01-R": {"side": "right", "fs_effective_hz": FittedValue(fs - 1, 0.02),
-                       "scale": FittedValue(scale, 0.003)},
+            "BR01-L": {
+                "side": "left",
+                "fs_effective_hz": FittedValue(fs, 0.01),
+                "scale": FittedValue(1.0, None, "anchored: reference leg"),
+            },
+            "BR01-R": {
+                "side": "right",
+                "fs_effective_hz": FittedValue(fs - 1, 0.02),
+                "scale": FittedValue(scale, 0.003),
+            },
         },
-        wearers={"S01": {"left": {"stationary_threshold_m_s2": FittedValue(thr, 0.02)},
-                         "right": {"stationary_threshold_m_s2": FittedValue(thr + 0.1, 0.03)}}},
-        defaults={"left": {"stationary_threshold_m_s2": FittedValue(0.5, None, "mean of wearers")},
-                  "right": {"stationary_threshold_m_s2": FittedValue(0.55, None, "mean of wearers")}},
-        provenance={"objectives": [{"name": "mocap", "weight": 1.0}], "software": "gaitcal test",
-                    "created": "2026-12-13T00:00:00Z"},
+        wearers={
+            "S01": {
+                "left": {"stationary_threshold_m_s2": FittedValue(thr, 0.02)},
+                "right": {"stationary_threshold_m_s2": FittedValue(thr + 0.1, 0.03)},
+            }
+        },
+        defaults={
+            "left": {"stationary_threshold_m_s2": FittedValue(0.5, None, "mean of wearers")},
+            "right": {"stationary_threshold_m_s2": FittedValue(0.55, None, "mean of wearers")},
+        },
+        provenance={
+            "objectives": [{"name": "mocap", "weight": 1.0}],
+            "software": "gaitcal test",
+            "created": "2026-12-13T00:00:00Z",
+        },
     )
 
 
@@ -70,10 +85,14 @@ def test_refusals(tmp_path):
     good = _cal().to_json()
     cases = {
         "schema": ({**good, "schema": "gaitcal.calibration/9"}, "unknown calibration schema"),
-        "nonphysical": (json.loads(json.dumps(good).replace('"value": 0.97', '"value": 7.0')),
-                        "not physical"),
+        "nonphysical": (
+            json.loads(json.dumps(good).replace('"value": 0.97', '"value": 7.0')),
+            "not physical",
+        ),
         "se null without reason": (
-            json.loads(json.dumps(good).replace('"se": 0.003', '"se": null')), "invalid at"),
+            json.loads(json.dumps(good).replace('"se": 0.003', '"se": null')),
+            "invalid at",
+        ),
         "missing": ({k: v for k, v in good.items() if k != "devices"}, "invalid at"),
     }
     for name, (obj, msg) in cases.items():

@@ -27,8 +27,9 @@ def study(tmp_path_factory) -> Path:
     """Three shank-mounted wearers, two short walks each; one IMU file of C003 is junk."""
     from pipeline.sim import simulate_study, write_sim_study
 
-    sim = simulate_study("cohort", seed=3, n_subjects=3, n_trials=2, mount="shank",
-                         walk_length_m=3.0)
+    sim = simulate_study(
+        "cohort", seed=3, n_subjects=3, n_trials=2, mount="shank", walk_length_m=3.0
+    )
     manifest = write_sim_study(sim, tmp_path_factory.mktemp("study"))
     rows = pd.read_csv(manifest)
     bad = rows[(rows["subject"] == BAD) & (rows["side"] == "right")]["imu_path"].iloc[-1]
@@ -54,8 +55,9 @@ def assert_same_numbers(a: dict[str, dict], b: dict[str, dict]) -> None:
         assert ra["status"] == rb["status"], s
         if ra["status"] != "ok":
             continue
-        assert [(p["kind"], p["owner"], p["side"]) for p in ra["params"]] == \
-            [(p["kind"], p["owner"], p["side"]) for p in rb["params"]]
+        assert [(p["kind"], p["owner"], p["side"]) for p in ra["params"]] == [
+            (p["kind"], p["owner"], p["side"]) for p in rb["params"]
+        ]
         for pa, pb in zip(ra["params"], rb["params"], strict=True):
             assert pa["value"] == pytest.approx(pb["value"], abs=1e-9, rel=0), (s, pa)
             assert (pa["se"] is None) == (pb["se"] is None), (s, pa, pb)
@@ -80,21 +82,35 @@ def test_bad_subject_is_recorded_and_the_others_finish(in_process, study):
     ok = summary[summary["status"] == "ok"]
     assert ok[["stationary_threshold_m_s2", "fs_effective_hz", "scale"]].notna().all().all()
     assert (ok["n_strides"] > 0).all()
-    assert ok["device"].tolist() == [f"BR{s[1:]}-{side[0].upper()}"
-                                     for s, side in zip(ok["subject"], ok["side"], strict=True)]
-    pd.testing.assert_frame_equal(pd.read_parquet(in_process / "summary.parquet"),
-                                  summary, check_dtype=False, atol=1e-12, rtol=0)
+    assert ok["device"].tolist() == [
+        f"BR{s[1:]}-{side[0].upper()}" for s, side in zip(ok["subject"], ok["side"], strict=True)
+    ]
+    pd.testing.assert_frame_equal(
+        pd.read_parquet(in_process / "summary.parquet"),
+        summary,
+        check_dtype=False,
+        atol=1e-12,
+        rtol=0,
+    )
 
 
-def test_local_cluster_loses_a_worker_mid_run_and_gives_the_same_numbers(in_process, study,
-                                                                         tmp_path):
+def test_local_cluster_loses_a_worker_mid_run_and_gives_the_same_numbers(
+    in_process, study, tmp_path
+):
     from distributed import Client, LocalCluster
 
     out = tmp_path / "cluster"
     killed: dict = {}
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                      env=worker_env(CACHE), dashboard_address=":0") as cluster, \
-            Client(cluster) as client:
+    with (
+        LocalCluster(
+            n_workers=2,
+            threads_per_worker=1,
+            processes=True,
+            env=worker_env(CACHE),
+            dashboard_address=":0",
+        ) as cluster,
+        Client(cluster) as client,
+    ):
         pids = client.run(os.getpid)
 
         order = []
@@ -108,8 +124,7 @@ def test_local_cluster_loses_a_worker_mid_run_and_gives_the_same_numbers(in_proc
             killed["pid"] = pids[busy[0]]
             os.kill(killed["pid"], signal.SIGKILL)
 
-        run_cohort(study, SPEC, out, client=client, progress=False,
-                   on_result=kill_a_busy_worker)
+        run_cohort(study, SPEC, out, client=client, progress=False, on_result=kill_a_busy_worker)
     assert killed, "no worker was killed"
     recs = records(out)
     assert sorted(recs) == ["C001", "C002", "C003"]  # every subject has its result
@@ -120,8 +135,7 @@ def test_local_cluster_loses_a_worker_mid_run_and_gives_the_same_numbers(in_proc
     assert_same_numbers(records(in_process), recs)
 
 
-def test_interrupted_run_resumes_skips_finished_subjects_and_matches(in_process, study,
-                                                                     tmp_path):
+def test_interrupted_run_resumes_skips_finished_subjects_and_matches(in_process, study, tmp_path):
     out = tmp_path / "resumed"
 
     def interrupt(record):
@@ -135,15 +149,22 @@ def test_interrupted_run_resumes_skips_finished_subjects_and_matches(in_process,
     before = (out / "subjects" / f"{done}.json").read_bytes()
     (out / "subjects" / ".C002.json.tmp.part").write_text("{half a file")  # a crash's leftover
     seen = []
-    table = run_cohort(study, SPEC, out, progress=False, jax_cache=CACHE,
-                       on_result=lambda r: seen.append(r["subject"]))
+    table = run_cohort(
+        study,
+        SPEC,
+        out,
+        progress=False,
+        jax_cache=CACHE,
+        on_result=lambda r: seen.append(r["subject"]),
+    )
     assert sorted(seen) == sorted({"C001", "C002", "C003"} - {done})  # finished one skipped
     assert (out / "subjects" / f"{done}.json").read_bytes() == before
     assert_same_numbers(records(in_process), records(out))
     ref = pd.read_csv(in_process / "summary.csv").drop(columns="fit_s")
     got = table.drop(columns="fit_s")
-    pd.testing.assert_frame_equal(got.reset_index(drop=True), ref, check_dtype=False,
-                                  atol=1e-9, rtol=0)
+    pd.testing.assert_frame_equal(
+        got.reset_index(drop=True), ref, check_dtype=False, atol=1e-9, rtol=0
+    )
     # a third run has nothing left to do
     again = []
     run_cohort(study, SPEC, out, progress=False, jax_cache=CACHE, on_result=again.append)
@@ -164,7 +185,18 @@ def test_bad_input_exits_2(tmp_path, capsys):
     assert "no such file" in capsys.readouterr().err
     (tmp_path / "m.csv").write_text("subject,trial\nA,1\n")
     assert main(["cohort", str(tmp_path / "m.csv"), "--out", str(tmp_path / "o2")]) == 2
-    assert main(["cohort", str(tmp_path / "m.csv"), "--objective", "nope",
-                 "--out", str(tmp_path / "o3")]) == 2
+    assert (
+        main(
+            [
+                "cohort",
+                str(tmp_path / "m.csv"),
+                "--objective",
+                "nope",
+                "--out",
+                str(tmp_path / "o3"),
+            ]
+        )
+        == 2
+    )
     assert "unknown objective" in capsys.readouterr().err
     assert not (tmp_path / "o2").exists() and not (tmp_path / "o3").exists()

@@ -66,8 +66,23 @@ def test_synthetic_walk_strides(tmp_path):
 def test_process_cli_tables(tmp_path, capsys):
     path = _write(tmp_path, *_walk())
     out, summary = tmp_path / "s.csv", tmp_path / "t.csv"
-    assert main(["process", str(path), "--fs", "256", "--out", str(out), "--summary",
-                 str(summary), "--plots", str(tmp_path / "plots")]) == 0
+    assert (
+        main(
+            [
+                "process",
+                str(path),
+                "--fs",
+                "256",
+                "--out",
+                str(out),
+                "--summary",
+                str(summary),
+                "--plots",
+                str(tmp_path / "plots"),
+            ]
+        )
+        == 0
+    )
     s = pd.read_csv(out, keep_default_na=False)
     assert list(s.columns) == STRIDE_COLUMNS
     assert list(pd.read_csv(summary).columns) == TRIAL_COLUMNS
@@ -165,27 +180,67 @@ def test_calibration_for_other_devices(tmp_path, capsys):
     acc, gyr = _walk()
     path = _write(tmp_path, acc, gyr, device="")
     cal = Calibration(
-        devices={"BR07-L": {"side": "left", "fs_effective_hz": FittedValue(257.0, 0.01),
-                            "scale": FittedValue(1.02, 0.001)}},
+        devices={
+            "BR07-L": {
+                "side": "left",
+                "fs_effective_hz": FittedValue(257.0, 0.01),
+                "scale": FittedValue(1.02, 0.001),
+            }
+        },
         defaults={"left": {"stationary_threshold_m_s2": FittedValue(0.6, None, "assumed")}},
-        provenance={"objectives": [{"name": "mocap", "weight": 1.0}], "software": "test",
-                    "created": "2026-12-13"},
+        provenance={
+            "objectives": [{"name": "mocap", "weight": 1.0}],
+            "software": "test",
+            "created": "2026-12-13",
+        },
     )
     cal_path = tmp_path / "cal.json"
     write_calibration(cal, cal_path)
     out = tmp_path / "o.csv"
-    assert main(["process", str(path), "--fs", "256", "--calibration", str(cal_path),
-                 "--out", str(out)]) == 2
+    assert (
+        main(
+            ["process", str(path), "--fs", "256", "--calibration", str(cal_path), "--out", str(out)]
+        )
+        == 2
+    )
     assert "--allow-other-devices" in capsys.readouterr().err
-    assert main(["process", str(path), "--fs", "256", "--calibration", str(cal_path),
-                 "--allow-other-devices", "--out", str(out), "--summary",
-                 str(tmp_path / "t.csv")]) == 0
+    assert (
+        main(
+            [
+                "process",
+                str(path),
+                "--fs",
+                "256",
+                "--calibration",
+                str(cal_path),
+                "--allow-other-devices",
+                "--out",
+                str(out),
+                "--summary",
+                str(tmp_path / "t.csv"),
+            ]
+        )
+        == 0
+    )
     t = pd.read_csv(tmp_path / "t.csv")
     assert t.stationary_threshold_m_s2.iloc[0] == 0.6
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"schema": "other/2"}))
-    assert main(["process", str(path), "--fs", "256", "--calibration", str(bad), "--out",
-                 str(tmp_path / "o2.csv")]) == 2
+    assert (
+        main(
+            [
+                "process",
+                str(path),
+                "--fs",
+                "256",
+                "--calibration",
+                str(bad),
+                "--out",
+                str(tmp_path / "o2.csv"),
+            ]
+        )
+        == 2
+    )
     assert "unknown calibration schema" in capsys.readouterr().err
 
 
@@ -199,8 +254,11 @@ def test_nan_run_is_refused_with_its_line(tmp_path):
         lines[k] = ",".join(cells)
     path.write_text("\n".join(lines) + "\n")
     exe = Path(sys.executable).with_name("gaitcal")
-    res = subprocess.run([str(exe), "process", str(path), "--fs", "256", "--out",
-                          str(tmp_path / "o.csv")], capture_output=True, text=True)
+    res = subprocess.run(
+        [str(exe), "process", str(path), "--fs", "256", "--out", str(tmp_path / "o.csv")],
+        capture_output=True,
+        text=True,
+    )
     assert res.returncode == 2
     assert "line 101" in res.stderr and "Traceback" not in res.stderr
     assert len(res.stderr.strip().splitlines()) == 1

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import shared_file
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import signal
@@ -17,13 +18,13 @@ from pipeline.orientation import estimate_orientation, mahony
 from pipeline.stance import butter1, detect_stance, filtered_magnitude, runs
 from pipeline.strides import extract_strides
 
-from conftest import shared_file
-
 FS = 256.0
 
-unit_quats = st.lists(st.floats(-1, 1), min_size=4, max_size=4).filter(
-    lambda v: np.linalg.norm(v) > 0.1
-).map(lambda v: np.asarray(v) / np.linalg.norm(v))
+unit_quats = (
+    st.lists(st.floats(-1, 1), min_size=4, max_size=4)
+    .filter(lambda v: np.linalg.norm(v) > 0.1)
+    .map(lambda v: np.asarray(v) / np.linalg.norm(v))
+)
 vec3 = st.lists(st.floats(-100, 100), min_size=3, max_size=3).map(np.asarray)
 
 
@@ -92,7 +93,7 @@ def test_rest_edge_mode_is_robust_when_recording_ends_moving(rng):
     stance_rest, _ = detect_stance(acc, FS, 0.05 * STANDARD_GRAVITY_M_S2, edge="rest")
     stance_ml, _ = detect_stance(acc, FS, 0.05 * STANDARD_GRAVITY_M_S2, edge="matlab")
     still = ~moving
-    still[-int(0.3 * FS):] = False
+    still[-int(0.3 * FS) :] = False
     # with the rest level, nearly every still sample is stance; MATLAB's padding puts the
     # baseline at the last (moving) sample and loses the rests
     assert stance_rest[still].mean() > 0.9
@@ -106,7 +107,7 @@ def test_edge_modes_on_real_ximu():
 
     path = shared_file("ximu-gait-tracking/straightLine_CalInertialAndMag.csv")
     df = pd.read_csv(path)
-    acc = df.iloc[int(6 * FS): int(26 * FS), 4:7].to_numpy() * STANDARD_GRAVITY_M_S2
+    acc = df.iloc[int(6 * FS) : int(26 * FS), 4:7].to_numpy() * STANDARD_GRAVITY_M_S2
     m = {e: filtered_magnitude(acc, FS, edge=e) for e in ("rest", "matlab", "scipy")}
     # at the opening rest: the rest level gives the rectified noise, MATLAB's 3-sample
     # padding a baseline off by most of the threshold (0.49 m/s^2)
@@ -172,8 +173,8 @@ def test_integration_accelerate_decelerate_gives_known_displacement():
     stance = _stance_pattern(100, 2 * h, 3)
     acc = np.zeros((stance.size, 3))
     for s, e in runs(~stance):
-        acc[s: s + h, 0] = A
-        acc[s + h: e, 0] = -A
+        acc[s : s + h, 0] = A
+        acc[s + h : e, 0] = -A
     res = integrate(acc, stance, FS)
     dt = 1 / FS
     per_period = A * dt**2 * h * h
@@ -189,8 +190,8 @@ def test_drift_removal_cancels_a_constant_bias():
     stance = _stance_pattern(80, 2 * h, 2)
     acc = np.zeros((stance.size, 3))
     for s, e in runs(~stance):
-        acc[s: s + h, 1] = A
-        acc[s + h: e, 1] = -A
+        acc[s : s + h, 1] = A
+        acc[s + h : e, 1] = -A
     clean = integrate(acc, stance, FS)
     biased = acc.copy()
     biased[~stance, 1] += b
@@ -231,7 +232,7 @@ def test_contacts_are_gated_by_stance_onsets():
     stance = np.zeros(n, bool)
     onsets = [300, 700, 1100, 1500]
     for o in onsets:
-        stance[o: o + 150] = True
+        stance[o : o + 150] = True
     feat = np.zeros(n)
     true_ic = [o - 20 for o in onsets]
     for i in true_ic:

@@ -35,11 +35,11 @@ def _real_cases():
     """(name, recording, rate) of the real recordings in ../shared/data."""
     cases = []
     p = shared_file("ximu-gait-tracking/straightLine_CalInertialAndMag.csv")
-    cases.append(("ximu straight 6-26 s", _crop(read_imu(p, fs_nominal_hz=256), 6, 26, 256.0),
-                  256.0))
+    cases.append(
+        ("ximu straight 6-26 s", _crop(read_imu(p, fs_nominal_hz=256), 6, 26, 256.0), 256.0)
+    )
     p = shared_file("ximu-gait-tracking/stairsAndCorridor_CalInertialAndMag.csv")
-    cases.append(("ximu stairs 5-53 s", _crop(read_imu(p, fs_nominal_hz=256), 5, 53, 256.0),
-                  256.0))
+    cases.append(("ximu stairs 5-53 s", _crop(read_imu(p, fs_nominal_hz=256), 5, 53, 256.0), 256.0))
     p = shared_file("xio-gait-tracking/short_walk.csv")
     cases.append(("ngimu loop", read_imu(p), 398.313))
     p = shared_file("gaitmap-healthy/imu_sample_ic_stride.csv")
@@ -61,8 +61,9 @@ def real_batch():
 
 def _x_index(n_legs, thr, fs, scale):
     x = np.concatenate([[thr], fs, [scale]])
-    index = np.stack([np.zeros(n_legs, int), 1 + np.arange(n_legs),
-                      np.full(n_legs, n_legs + 1)], axis=1)
+    index = np.stack(
+        [np.zeros(n_legs, int), 1 + np.arange(n_legs), np.full(n_legs, n_legs + 1)], axis=1
+    )
     return jnp.asarray(x), jnp.asarray(index)
 
 
@@ -98,8 +99,9 @@ def sim_batch():
         sim = simulate_study("paper", seed=0, mount=mount, n_trials=1)
         for t in sim.study.trials:
             for side in ("left", "right"):
-                cases.append((f"sim {mount} {t.subject} {side}", t.leg(side), 256.0,
-                              LegParams(zupt=zupt)))
+                cases.append(
+                    (f"sim {mount} {t.subject} {side}", t.leg(side), 256.0, LegParams(zupt=zupt))
+                )
     return cases
 
 
@@ -175,8 +177,9 @@ def _walk(n_strides=4, rest_s=1.5, still=True, seed=0):
     gyr.append(np.zeros((rest, 3)))
     acc, gyr = np.vstack(acc), np.vstack(gyr)
     noise = 0.15 if still else 0.0
-    return LegRecording(acc + rng.normal(0, noise, acc.shape),
-                        gyr + rng.normal(0, 0.01, gyr.shape), FS, "left")
+    return LegRecording(
+        acc + rng.normal(0, noise, acc.shape), gyr + rng.normal(0, 0.01, gyr.shape), FS, "left"
+    )
 
 
 SMALL_BUFFER = 2048
@@ -185,20 +188,25 @@ SMALL_BUFFER = 2048
 @pytest.fixture(scope="module")
 def small_batch():
     params = LegParams()
-    legs = [(LegKey("walk", "1", "left", ""), _walk(), FS, params),
-            (LegKey("walk", "2", "left", ""), _walk(n_strides=3, seed=1), FS, params)]
+    legs = [
+        (LegKey("walk", "1", "left", ""), _walk(), FS, params),
+        (LegKey("walk", "2", "left", ""), _walk(n_strides=3, seed=1), FS, params),
+    ]
     return build_batch(legs, n_buffer=SMALL_BUFFER, n_contacts=8)
 
 
 def _small_x(thr=0.49, fs=FS, scale=1.0):
-    return (jnp.asarray([thr, fs, scale]),
-            jnp.asarray(np.tile(np.arange(3), (2, 1))))
+    return (jnp.asarray([thr, fs, scale]), jnp.asarray(np.tile(np.arange(3), (2, 1))))
 
 
 def _flat(out):
-    return np.concatenate([np.asarray(out.length_m).ravel(),
-                           np.asarray(out.final_position_m).ravel(),
-                           np.asarray(out.start_to_end_horizontal_m).ravel()])
+    return np.concatenate(
+        [
+            np.asarray(out.length_m).ravel(),
+            np.asarray(out.final_position_m).ravel(),
+            np.asarray(out.start_to_end_horizontal_m).ravel(),
+        ]
+    )
 
 
 @pytest.mark.parametrize("temperature", [0.2, 0.05, 0.02])
@@ -206,9 +214,13 @@ def test_gradients_match_finite_differences(small_batch, temperature):
     b = small_batch
     x, index = _small_x()
     value, jac = batch_jacobian(b.data, x, index, temperature, b.settings)
-    J = np.concatenate([np.asarray(jac.length_m).reshape(-1, 3),
-                        np.asarray(jac.final_position_m).reshape(-1, 3),
-                        np.asarray(jac.start_to_end_horizontal_m).reshape(-1, 3)])
+    J = np.concatenate(
+        [
+            np.asarray(jac.length_m).reshape(-1, 3),
+            np.asarray(jac.final_position_m).reshape(-1, 3),
+            np.asarray(jac.start_to_end_horizontal_m).reshape(-1, 3),
+        ]
+    )
     for k, h in enumerate((1e-5, 1e-3, 1e-6)):
         e = np.zeros(3)
         e[k] = h
@@ -249,8 +261,9 @@ def test_single_stride_and_padded_slots_are_finite():
     for leaf in jax.tree_util.tree_leaves((value, jac)):
         assert np.isfinite(np.asarray(leaf, dtype=float)).all()
     ref = process_leg(one.acc_m_s2, one.gyr_rad_s, FS, params)
-    hard = batch_outputs(b.data, x.at[0].set(params.stationary_threshold_m_s2), index, HARD_T,
-                         b.settings)
+    hard = batch_outputs(
+        b.data, x.at[0].set(params.stationary_threshold_m_s2), index, HARD_T, b.settings
+    )
     assert abs(float(hard.length_m[0, 0]) - ref.strides.length_m[0]) < 1e-6
 
 
@@ -274,16 +287,15 @@ def test_strapdown_equals_the_stages_one_after_another(small_batch):
 
     def fused(fs, w):
         q0 = orientation.initial_quaternion(d.q_init, d.dq_init_dfs, d.fs_build, fs)
-        u, c, _ = integration.strapdown(q0, d.gyr - bias, d.acc, w, fs, kp_stance=0.5,
-                                        kp_motion=0.0)
+        u, c, _ = integration.strapdown(
+            q0, d.gyr - bias, d.acc, w, fs, kp_stance=0.5, kp_motion=0.0
+        )
         return integration.remove_drift(u, c, w, jnp.zeros_like(u), d.valid)
 
     def staged(fs, w):
         q0 = orientation.initial_quaternion(d.q_init, d.dq_init_dfs, d.fs_build, fs)
-        q = orientation.mahony(d.acc, d.gyr - bias, fs, w, q_init=q0, kp_stance=0.5,
-                               kp_motion=0.0)
-        return integration.integrate(integration.earth_acceleration(q, d.acc), w, fs,
-                                     d.valid)[0]
+        q = orientation.mahony(d.acc, d.gyr - bias, fs, w, q_init=q0, kp_stance=0.5, kp_motion=0.0)
+        return integration.integrate(integration.earth_acceleration(q, d.acc), w, fs, d.valid)[0]
 
     args = (jnp.asarray(FS), w)
     tangents = (jnp.asarray(1.0), jnp.asarray(rng.normal(size=w.shape)))
@@ -298,7 +310,8 @@ def test_a_recording_of_several_bouts_is_refused_with_a_clear_error():
     from pipeline.errors import FitError
 
     a, b = _walk(seed=0), _walk(seed=1, rest_s=6.0)
-    rec = LegRecording(np.vstack([a.acc_m_s2, b.acc_m_s2]), np.vstack([a.gyr_rad_s,
-                                                                     b.gyr_rad_s]), FS, "left")
+    rec = LegRecording(
+        np.vstack([a.acc_m_s2, b.acc_m_s2]), np.vstack([a.gyr_rad_s, b.gyr_rad_s]), FS, "left"
+    )
     with pytest.raises(FitError, match="walking bouts"):
         build_batch([(LegKey("two", "1", "left", ""), rec, FS, LegParams())])

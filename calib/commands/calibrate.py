@@ -7,26 +7,55 @@ import argparse
 
 def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("study", metavar="STUDY", help="manifest CSV (or one recording)")
-    p.add_argument("--objective", action="append", required=True, metavar="NAME[:WEIGHT]",
-                   help="mocap, endpoint, loop, distance or timestamps; repeatable")
+    p.add_argument(
+        "--objective",
+        action="append",
+        required=True,
+        metavar="NAME[:WEIGHT]",
+        help="mocap, endpoint, loop, distance or timestamps; repeatable",
+    )
     p.add_argument("--out", required=True, help="calibration file to write (JSON)")
-    p.add_argument("--shared-threshold", action="store_true",
-                   help="one stance threshold for both legs of a wearer")
-    p.add_argument("--anchor", metavar="DEVICE|left|right",
-                   help="device whose scale stays 1 when no objective fixes absolute scale")
+    p.add_argument(
+        "--shared-threshold",
+        action="store_true",
+        help="one stance threshold for both legs of a wearer",
+    )
+    p.add_argument(
+        "--anchor",
+        metavar="DEVICE|left|right",
+        help="device whose scale stays 1 when no objective fixes absolute scale",
+    )
     p.add_argument("--length", choices=["horizontal", "3d"], default="horizontal")
-    p.add_argument("--trials", metavar="T1,T2,...",
-                   help="fit on these trials only (comma-separated trial names)")
-    p.add_argument("--side", choices=["left", "right"], default="left",
-                   help="side of a single recording (default left)")
+    p.add_argument(
+        "--trials",
+        metavar="T1,T2,...",
+        help="fit on these trials only (comma-separated trial names)",
+    )
+    p.add_argument(
+        "--side",
+        choices=["left", "right"],
+        default="left",
+        help="side of a single recording (default left)",
+    )
     p.add_argument("--fs", type=float, help="nominal rate of a single recording, in Hz")
     p.add_argument("--device", help="device id of a single recording (default: its file stem)")
-    p.add_argument("--loop", action="store_true",
-                   help="a single recording is a closed loop (for --objective loop)")
-    p.add_argument("--zupt", choices=["plain", "pivot"], default="plain",
-                   help="stance velocity: zero, or pivoting about the ankle (shank mounting)")
-    p.add_argument("--edge", choices=["rest", "matlab", "scipy"], default="rest",
-                   help="edge handling of the stance filters (see pipeline.stance)")
+    p.add_argument(
+        "--loop",
+        action="store_true",
+        help="a single recording is a closed loop (for --objective loop)",
+    )
+    p.add_argument(
+        "--zupt",
+        choices=["plain", "pivot"],
+        default="plain",
+        help="stance velocity: zero, or pivoting about the ankle (shank mounting)",
+    )
+    p.add_argument(
+        "--edge",
+        choices=["rest", "matlab", "scipy"],
+        default="rest",
+        help="edge handling of the stance filters (see pipeline.stance)",
+    )
     p.add_argument("--force", action="store_true", help="overwrite an existing --out")
 
 
@@ -47,8 +76,7 @@ def load_study(args):
     else:
         rec = read_imu(path, side=args.side, fs_nominal_hz=args.fs, device=args.device or path.stem)
         rec = LegRecording(**{**rec.__dict__})  # validated copy
-        study = Study((Trial(subject=rec.subject, trial="1", loop=args.loop,
-                             **{rec.side: rec}),))
+        study = Study((Trial(subject=rec.subject, trial="1", loop=args.loop, **{rec.side: rec}),))
     if args.trials:
         keep = {t.strip() for t in args.trials.split(",") if t.strip()}
         trials = tuple(t for t in study.trials if t.trial in keep)
@@ -62,7 +90,7 @@ def run(args) -> int:
     import sys
 
     from calib.calibrate import CalibrationSpec, calibrate, parse_objectives, to_calibration
-    from calib.report import print_fit, agreement_before_after
+    from calib.report import agreement_before_after, print_fit
     from pipeline._atomic import check_writable
     from pipeline.calibration import write_calibration
 
@@ -71,14 +99,21 @@ def run(args) -> int:
     study = load_study(args)
     from pipeline.params import LegParams
 
-    spec = CalibrationSpec(objectives, shared_threshold=args.shared_threshold,
-                           anchor=args.anchor, length=args.length,
-                           base=LegParams(zupt=args.zupt, filter_edge=args.edge))
+    spec = CalibrationSpec(
+        objectives,
+        shared_threshold=args.shared_threshold,
+        anchor=args.anchor,
+        length=args.length,
+        base=LegParams(zupt=args.zupt, filter_edge=args.edge),
+    )
     print(f"fitting {len(study.trials)} trials with {', '.join(objectives)} ...", file=sys.stderr)
     cal = calibrate(study, spec)
-    data = {"study": str(args.study), "trials": [f"{t.subject}/{t.trial}" for t in study.trials],
-            "devices": sorted({leg.recording.device for leg in cal.legs}),
-            "wearers": sorted({leg.trial.subject for leg in cal.legs})}
+    data = {
+        "study": str(args.study),
+        "trials": [f"{t.subject}/{t.trial}" for t in study.trials],
+        "devices": sorted({leg.recording.device for leg in cal.legs}),
+        "wearers": sorted({leg.trial.subject for leg in cal.legs}),
+    }
     calibration = to_calibration(cal, data)
     print_fit(cal)
     if "mocap" in objectives and any(t.mocap is not None for t in study.trials):

@@ -7,27 +7,54 @@ import argparse
 
 def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("study", metavar="STUDY", help="manifest CSV")
-    p.add_argument("--objective", action="append", metavar="NAME[:WEIGHT]",
-                   help="mocap (default), endpoint, loop, distance or timestamps; repeatable")
-    p.add_argument("--shared-threshold", action="store_true",
-                   help="one stance threshold for both legs of a wearer")
-    p.add_argument("--out", required=True, metavar="DIR",
-                   help="output folder; rerunning into it resumes (finished subjects skipped)")
+    p.add_argument(
+        "--objective",
+        action="append",
+        metavar="NAME[:WEIGHT]",
+        help="mocap (default), endpoint, loop, distance or timestamps; repeatable",
+    )
+    p.add_argument(
+        "--shared-threshold",
+        action="store_true",
+        help="one stance threshold for both legs of a wearer",
+    )
+    p.add_argument(
+        "--out",
+        required=True,
+        metavar="DIR",
+        help="output folder; rerunning into it resumes (finished subjects skipped)",
+    )
     where = p.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=int, default=0, metavar="N",
-                       help="a local Dask cluster of N single-threaded worker processes "
-                            "(default 0: fit in this process)")
-    where.add_argument("--scheduler", metavar="ADDRESS",
-                       help="address of a running Dask scheduler, e.g. tcp://host:8786")
-    p.add_argument("--zupt", choices=["plain", "pivot"], default="pivot",
-                   help="stance velocity: zero, or pivoting about the ankle (default pivot, "
-                        "for shank mounting)")
+    where.add_argument(
+        "--workers",
+        type=int,
+        default=0,
+        metavar="N",
+        help="a local Dask cluster of N single-threaded worker processes "
+        "(default 0: fit in this process)",
+    )
+    where.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="address of a running Dask scheduler, e.g. tcp://host:8786",
+    )
+    p.add_argument(
+        "--zupt",
+        choices=["plain", "pivot"],
+        default="pivot",
+        help="stance velocity: zero, or pivoting about the ankle (default pivot, "
+        "for shank mounting)",
+    )
     p.add_argument("--length", choices=["horizontal", "3d"], default="horizontal")
-    p.add_argument("--jax-cache", metavar="DIR",
-                   help="persistent XLA compilation cache shared by the workers "
-                        "(default ~/.cache/gaitcal/jax; '' turns it off)")
-    p.add_argument("--force", action="store_true",
-                   help="refit subjects that already have a result in --out")
+    p.add_argument(
+        "--jax-cache",
+        metavar="DIR",
+        help="persistent XLA compilation cache shared by the workers "
+        "(default ~/.cache/gaitcal/jax; '' turns it off)",
+    )
+    p.add_argument(
+        "--force", action="store_true", help="refit subjects that already have a result in --out"
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -39,15 +66,25 @@ def run(args) -> int:
     objectives = parse_objectives(args.objective or ["mocap"])
     if args.workers is not None and args.workers < 0:
         raise InputError(f"--workers {args.workers}: must be 0 (this process) or more")
-    spec = CohortSpec(objectives, shared_threshold=args.shared_threshold, zupt=args.zupt,
-                      length=args.length)
-    table = run_cohort(args.study, spec, args.out, workers=args.workers,
-                       scheduler=args.scheduler, force=args.force, progress=not args.quiet,
-                       jax_cache=args.jax_cache)
+    spec = CohortSpec(
+        objectives, shared_threshold=args.shared_threshold, zupt=args.zupt, length=args.length
+    )
+    table = run_cohort(
+        args.study,
+        spec,
+        args.out,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        force=args.force,
+        progress=not args.quiet,
+        jax_cache=args.jax_cache,
+    )
     subjects = table.groupby("subject")["status"].first()
     ok = int((subjects == "ok").sum())
-    print(f"{ok} of {len(subjects)} subjects calibrated; wrote {args.out}/summary.csv "
-          "and summary.parquet")
+    print(
+        f"{ok} of {len(subjects)} subjects calibrated; wrote {args.out}/summary.csv "
+        "and summary.parquet"
+    )
     for s, status in subjects.items():
         if status != "ok":
             print(f"  {s}: {status}")

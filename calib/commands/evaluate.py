@@ -15,30 +15,71 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("input", metavar="STUDY", help="a manifest CSV whose rows name mocap files")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--calibration", help="calibration file to apply (gaitcal calibrate)")
-    p.add_argument("--allow-other-devices", action="store_true",
-                   help="apply the calibration's per-side values to devices it does not know")
-    p.add_argument("--length", choices=["horizontal", "3d"], default="horizontal",
-                   help="stride length compared (default horizontal)")
-    p.add_argument("--offset", choices=["manifest", "xcorr"], default="manifest",
-                   help="IMU-mocap offset: the manifest's mocap_offset_s (estimated when it is"
-                        " empty), or estimated by cross-correlating angular rates")
-    p.add_argument("--clock", choices=["auto", "leg", "xcorr"], default="auto",
-                   help="rate mapping IMU samples onto the mocap clock: the leg's rate (leg),"
-                        " the rate that aligns IMU and mocap (xcorr), or xcorr when the leg ran"
-                        " on its nominal rate (auto, default)")
-    p.add_argument("--no-offset-check", action="store_true",
-                   help="do not refuse a manifest offset that the cross-correlation refutes")
-    p.add_argument("--max-gap", type=float, default=0.1, metavar="S",
-                   help="fill mocap gaps up to this long (s), exclude longer ones (default 0.1)")
-    p.add_argument("--figures", choices=["first", "all", "none"], default="first",
-                   help="figures per subject: of its first trial (default), all, none")
-    p.add_argument("--fs", type=float, help="sampling rate in Hz (overrides time stamps and nominal)")
-    p.add_argument("--threshold", type=float, metavar="M_S2",
-                   help="stationary threshold in m/s^2 (default 0.05 g = 0.49)")
-    p.add_argument("--zupt", choices=["plain", "pivot"], default="plain",
-                   help="stance velocity: zero, or pivoting about the ankle (shank mounting)")
-    p.add_argument("--contacts", choices=["jerkage", "acc"], default="jerkage",
-                   help="feature for initial contacts (the seed's jerkage, or raw |a|)")
+    p.add_argument(
+        "--allow-other-devices",
+        action="store_true",
+        help="apply the calibration's per-side values to devices it does not know",
+    )
+    p.add_argument(
+        "--length",
+        choices=["horizontal", "3d"],
+        default="horizontal",
+        help="stride length compared (default horizontal)",
+    )
+    p.add_argument(
+        "--offset",
+        choices=["manifest", "xcorr"],
+        default="manifest",
+        help="IMU-mocap offset: the manifest's mocap_offset_s (estimated when it is"
+        " empty), or estimated by cross-correlating angular rates",
+    )
+    p.add_argument(
+        "--clock",
+        choices=["auto", "leg", "xcorr"],
+        default="auto",
+        help="rate mapping IMU samples onto the mocap clock: the leg's rate (leg),"
+        " the rate that aligns IMU and mocap (xcorr), or xcorr when the leg ran"
+        " on its nominal rate (auto, default)",
+    )
+    p.add_argument(
+        "--no-offset-check",
+        action="store_true",
+        help="do not refuse a manifest offset that the cross-correlation refutes",
+    )
+    p.add_argument(
+        "--max-gap",
+        type=float,
+        default=0.1,
+        metavar="S",
+        help="fill mocap gaps up to this long (s), exclude longer ones (default 0.1)",
+    )
+    p.add_argument(
+        "--figures",
+        choices=["first", "all", "none"],
+        default="first",
+        help="figures per subject: of its first trial (default), all, none",
+    )
+    p.add_argument(
+        "--fs", type=float, help="sampling rate in Hz (overrides time stamps and nominal)"
+    )
+    p.add_argument(
+        "--threshold",
+        type=float,
+        metavar="M_S2",
+        help="stationary threshold in m/s^2 (default 0.05 g = 0.49)",
+    )
+    p.add_argument(
+        "--zupt",
+        choices=["plain", "pivot"],
+        default="plain",
+        help="stance velocity: zero, or pivoting about the ankle (shank mounting)",
+    )
+    p.add_argument(
+        "--contacts",
+        choices=["jerkage", "acc"],
+        default="jerkage",
+        help="feature for initial contacts (the seed's jerkage, or raw |a|)",
+    )
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
 
 
@@ -59,8 +100,10 @@ def run(args) -> int:
     if not path.exists():
         raise InputError(f"'{path}': no such file")
     if not is_manifest(path):
-        raise InputError(f"'{path}': not a manifest (its header names no imu_path); evaluate"
-                         " needs a manifest whose rows give mocap_path and mocap_markers")
+        raise InputError(
+            f"'{path}': not a manifest (its header names no imu_path); evaluate"
+            " needs a manifest whose rows give mocap_path and mocap_markers"
+        )
     if args.max_gap < 0:
         raise InputError(f"--max-gap must be >= 0 s, got {args.max_gap}")
     base = LegParams(zupt=args.zupt)
@@ -72,18 +115,41 @@ def run(args) -> int:
         if (out / name).exists() and not args.force:  # fail before the work
             raise InputError(f"'{out / name}': output exists; choose another --out or pass --force")
     study = read_manifest(path)
-    ev = evaluate_study(study, calibration=cal, base=base, fs_option=args.fs,
-                        allow_other_devices=args.allow_other_devices, ic_feature=args.contacts,
-                        length=args.length, offset=args.offset, clock=args.clock,
-                        max_gap_s=args.max_gap, check_offset=not args.no_offset_check)
+    ev = evaluate_study(
+        study,
+        calibration=cal,
+        base=base,
+        fs_option=args.fs,
+        allow_other_devices=args.allow_other_devices,
+        ic_feature=args.contacts,
+        length=args.length,
+        offset=args.offset,
+        clock=args.clock,
+        max_gap_s=args.max_gap,
+        check_offset=not args.no_offset_check,
+    )
     write_evaluation(ev, out, force=args.force, figures=args.figures)
     for subject, trial, side, note in ev.notes:
         print(f"note: {subject}/{trial}{' ' + side if side else ''}: {note}", file=sys.stderr)
-    cols = ["side", "group", "n", "r", "eps_mean_mm", "eps_mean_pct", "eps_sd_mm", "eps_sd_pct",
-            "mae_mm", "loa_low_mm", "loa_high_mm", "icc"]
+    cols = [
+        "side",
+        "group",
+        "n",
+        "r",
+        "eps_mean_mm",
+        "eps_mean_pct",
+        "eps_sd_mm",
+        "eps_sd_pct",
+        "mae_mm",
+        "loa_low_mm",
+        "loa_high_mm",
+        "icc",
+    ]
     with pd.option_context("display.width", 160, "display.max_rows", 100):
         print(ev.agreement[cols].to_string(index=False, float_format=lambda v: f"{v:.3f}"))
-    print(f"eps = IMU - mocap on {ev.length} stride length; wrote {out}/agreement.csv,"
-          " strides.csv, contacts.csv, agreement.md" + ("" if args.figures == "none" else
-                                                         " and figures/"))
+    print(
+        f"eps = IMU - mocap on {ev.length} stride length; wrote {out}/agreement.csv,"
+        " strides.csv, contacts.csv, agreement.md"
+        + ("" if args.figures == "none" else " and figures/")
+    )
     return 0

@@ -16,22 +16,51 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--summary", help="per-leg, per-trial summary table (CSV)")
     p.add_argument("--plots", help="folder for trajectory and jerkage figures")
     p.add_argument("--calibration", help="calibration file to apply (gaitcal calibrate)")
-    p.add_argument("--allow-other-devices", action="store_true",
-                   help="apply the calibration's per-side values to devices it does not know")
-    p.add_argument("--side", choices=["left", "right"], default="left",
-                   help="side of a single recording (default left)")
-    p.add_argument("--format", dest="fmt", choices=["canonical", "ngimu", "ximu", "gaitmap"],
-                   help="format of a single recording (detected when absent)")
-    p.add_argument("--fs", type=float, help="sampling rate in Hz (overrides time stamps and nominal)")
-    p.add_argument("--threshold", type=float, metavar="M_S2",
-                   help="stationary threshold in m/s^2 (default 0.05 g = 0.49)")
+    p.add_argument(
+        "--allow-other-devices",
+        action="store_true",
+        help="apply the calibration's per-side values to devices it does not know",
+    )
+    p.add_argument(
+        "--side",
+        choices=["left", "right"],
+        default="left",
+        help="side of a single recording (default left)",
+    )
+    p.add_argument(
+        "--format",
+        dest="fmt",
+        choices=["canonical", "ngimu", "ximu", "gaitmap"],
+        help="format of a single recording (detected when absent)",
+    )
+    p.add_argument(
+        "--fs", type=float, help="sampling rate in Hz (overrides time stamps and nominal)"
+    )
+    p.add_argument(
+        "--threshold",
+        type=float,
+        metavar="M_S2",
+        help="stationary threshold in m/s^2 (default 0.05 g = 0.49)",
+    )
     p.add_argument("--ahrs", choices=["mahony", "vqf"], default="mahony")
-    p.add_argument("--zupt", choices=["plain", "pivot"], default="plain",
-                   help="stance velocity: zero, or pivoting about the ankle (shank mounting)")
-    p.add_argument("--edge", choices=["rest", "matlab", "scipy"], default="rest",
-                   help="edge handling of the stance filters (see pipeline.stance)")
-    p.add_argument("--contacts", choices=["jerkage", "acc"], default="jerkage",
-                   help="feature for initial contacts (the seed's jerkage, or raw |a|)")
+    p.add_argument(
+        "--zupt",
+        choices=["plain", "pivot"],
+        default="plain",
+        help="stance velocity: zero, or pivoting about the ankle (shank mounting)",
+    )
+    p.add_argument(
+        "--edge",
+        choices=["rest", "matlab", "scipy"],
+        default="rest",
+        help="edge handling of the stance filters (see pipeline.stance)",
+    )
+    p.add_argument(
+        "--contacts",
+        choices=["jerkage", "acc"],
+        default="jerkage",
+        help="feature for initial contacts (the seed's jerkage, or raw |a|)",
+    )
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
 
 
@@ -73,9 +102,16 @@ def run(args) -> int:
         base = base.replace(stationary_threshold_m_s2=args.threshold)
     cal = read_calibration(args.calibration) if args.calibration else None
     study = load_input(args)
-    runs = list(process_study(study, calibration=cal, fs_option=args.fs, base=base,
-                              allow_other_devices=args.allow_other_devices,
-                              ic_feature=args.contacts))
+    runs = list(
+        process_study(
+            study,
+            calibration=cal,
+            fs_option=args.fs,
+            base=base,
+            allow_other_devices=args.allow_other_devices,
+            ic_feature=args.contacts,
+        )
+    )
     strides = strides_table(runs)
     trials = trials_table(runs)
     with atomic_path(out) as tmp:
@@ -88,15 +124,26 @@ def run(args) -> int:
     for run_ in runs:
         for side, leg in run_.legs.items():
             for note in leg.notes:
-                print(f"warning: {run_.trial.subject}/{run_.trial.trial} {side}: {note}",
-                      file=sys.stderr)
+                print(
+                    f"warning: {run_.trial.subject}/{run_.trial.trial} {side}: {note}",
+                    file=sys.stderr,
+                )
     _print_summary(trials, out, summary)
     return 0
 
 
 def _print_summary(trials, out, summary) -> None:
-    cols = ["subject", "trial", "side", "n_strides", "n_flagged", "mean_stride_length_m",
-            "final_displacement_m", "fs_used_hz", "fs_source"]
+    cols = [
+        "subject",
+        "trial",
+        "side",
+        "n_strides",
+        "n_flagged",
+        "mean_stride_length_m",
+        "final_displacement_m",
+        "fs_used_hz",
+        "fs_source",
+    ]
     with __import__("pandas").option_context("display.width", 140, "display.max_rows", 200):
         print(trials[cols].to_string(index=False, float_format=lambda v: f"{v:.3f}"))
     print(f"wrote {out}" + (f" and {summary}" if summary else ""))
@@ -110,8 +157,18 @@ def _plots(runs, folder: Path) -> None:
         for side, leg in run_.legs.items():
             stem = f"{run_.trial.subject}_{run_.trial.trial}_{side}"
             r = leg.result
-            save(plot_trajectory(r.position_m, r.contacts, f"{stem}: trajectory"),
-                 folder / f"{stem}_trajectory.png")
-            save(plot_jerkage(leg.recording.acc_m_s2, r.feature, r.contacts, leg.fs_hz,
-                              r.stance, f"{stem}: acceleration and jerkage"),
-                 folder / f"{stem}_jerkage.png")
+            save(
+                plot_trajectory(r.position_m, r.contacts, f"{stem}: trajectory"),
+                folder / f"{stem}_trajectory.png",
+            )
+            save(
+                plot_jerkage(
+                    leg.recording.acc_m_s2,
+                    r.feature,
+                    r.contacts,
+                    leg.fs_hz,
+                    r.stance,
+                    f"{stem}: acceleration and jerkage",
+                ),
+                folder / f"{stem}_jerkage.png",
+            )

@@ -113,8 +113,9 @@ def _mocap_rate_magnitude(track: PlateTrack) -> np.ndarray:
     return out
 
 
-def _score(imu: np.ndarray, fs_hz: float, t: np.ndarray, m: np.ndarray, offset: np.ndarray,
-           min_frames: int) -> tuple[np.ndarray, np.ndarray]:
+def _score(
+    imu: np.ndarray, fs_hz: float, t: np.ndarray, m: np.ndarray, offset: np.ndarray, min_frames: int
+) -> tuple[np.ndarray, np.ndarray]:
     """Correlation at each offset (``(p,)``) and the frame count inside."""
     tau = (t[None, :] - offset[:, None]) * fs_hz  # fractional IMU samples, (p, f)
     inside = (tau >= 0) & (tau <= imu.size - 1)
@@ -188,7 +189,7 @@ def cross_correlate(
     grid = np.arange(lo, hi + 0.5 / track.fs_hz, 1.0 / track.fs_hz)
     r = np.empty(grid.size)
     for a in range(0, grid.size, 256):
-        r[a:a + 256], _ = _score(imu, fs_hz, t, m, grid[a:a + 256], min_frames)
+        r[a : a + 256], _ = _score(imu, fs_hz, t, m, grid[a : a + 256], min_frames)
     if not np.isfinite(r).any():
         return None
     best = float(grid[int(np.argmax(r))])
@@ -208,14 +209,26 @@ def cross_correlate(
             sc, _ = _score(imu, fs_c, t, m, np.array([off]), min_frames)
             return -sc[0] if np.isfinite(sc[0]) else 1.0
 
-        res = optimize.minimize(cost, np.zeros(2), method="Nelder-Mead",
-                                options={"xatol": 1e-3, "fatol": 1e-7, "initial_simplex":
-                                         np.array([[0.0, 0.0], [5.0, 0.0], [0.0, 2.0]])})
+        res = optimize.minimize(
+            cost,
+            np.zeros(2),
+            method="Nelder-Mead",
+            options={
+                "xatol": 1e-3,
+                "fatol": 1e-7,
+                "initial_simplex": np.array([[0.0, 0.0], [5.0, 0.0], [0.0, 2.0]]),
+            },
+        )
         fs_best = float(fs_hz * (1.0 + 1e-3 * res.x[1]))
         best = float(t_mid - (t_mid - best) * fs_hz / fs_best + 1e-3 * res.x[0])
     peak, cnt = _score(imu, fs_best, t, m, np.array([best]), min_frames)
-    return Sync(offset_s=best, fs_hz=fs_best, peak=float(peak[0]), runner_up=runner,
-                n_frames=int(cnt[0]) * step)
+    return Sync(
+        offset_s=best,
+        fs_hz=fs_best,
+        peak=float(peak[0]),
+        runner_up=runner,
+        n_frames=int(cnt[0]) * step,
+    )
 
 
 def _fit_rate_only(imu, fs_hz, t, m, offset, step, max_rate_error) -> Sync | None:
@@ -228,9 +241,16 @@ def _fit_rate_only(imu, fs_hz, t, m, offset, step, max_rate_error) -> Sync | Non
     runner = float(np.max(sc[far])) if far.any() and np.isfinite(sc[far]).any() else -np.inf
     res = optimize.minimize_scalar(
         lambda e: -_score(imu, fs_hz * (1 + e), t, m, np.array([offset]), 10)[0][0],
-        bounds=(rel[max(i - 1, 0)], rel[min(i + 1, rel.size - 1)]), method="bounded",
-        options={"xatol": 1e-7})
+        bounds=(rel[max(i - 1, 0)], rel[min(i + 1, rel.size - 1)]),
+        method="bounded",
+        options={"xatol": 1e-7},
+    )
     fs_best = float(fs_hz * (1 + res.x))
     peak, cnt = _score(imu, fs_best, t, m, np.array([offset]), 10)
-    return Sync(offset_s=offset, fs_hz=fs_best, peak=float(peak[0]), runner_up=runner,
-                n_frames=int(cnt[0]) * step)
+    return Sync(
+        offset_s=offset,
+        fs_hz=fs_best,
+        peak=float(peak[0]),
+        runner_up=runner,
+        n_frames=int(cnt[0]) * step,
+    )

@@ -250,8 +250,9 @@ def _where(trial: Trial, side: str) -> str:
     return f"trial {trial.subject}/{trial.trial} {side}"
 
 
-def _leg_clock(trial: Trial, run: LegRun, track: PlateTrack, *, offset: str, clock: str,
-               check_offset: bool) -> tuple[ClockMap, Sync | None, list[str]]:
+def _leg_clock(
+    trial: Trial, run: LegRun, track: PlateTrack, *, offset: str, clock: str, check_offset: bool
+) -> tuple[ClockMap, Sync | None, list[str]]:
     side = run.recording.side
     link = trial.mocap_links[side]
     gyr = run.recording.gyr_rad_s
@@ -262,7 +263,9 @@ def _leg_clock(trial: Trial, run: LegRun, track: PlateTrack, *, offset: str, clo
     fit_rate = clock == "xcorr" or (clock == "auto" and run.fs_source == "nominal")
     if offset == "xcorr" or not link.offset_given:
         if offset == "manifest":
-            notes.append("the manifest gives no mocap_offset_s: offset estimated by cross-correlation")
+            notes.append(
+                "the manifest gives no mocap_offset_s: offset estimated by cross-correlation"
+            )
         sync = cross_correlate(gyr, fs, track, fit_rate=fit_rate)
         if sync is None:
             raise InputError(
@@ -270,10 +273,20 @@ def _leg_clock(trial: Trial, run: LegRun, track: PlateTrack, *, offset: str, clo
                 " (or it overlaps too little with the IMU); give mocap_offset_s in the manifest"
             )
         if not sync.clear:
-            notes.append(f"cross-correlation offset is not clear-cut (r {sync.peak:.3f}, next"
-                         f" best {sync.runner_up:.3f} at least 0.3 s away)")
-        return (ClockMap(sync.offset_s, sync.fs_hz if fit_rate else fs, "xcorr",
-                         "xcorr" if fit_rate else "leg"), sync, notes)
+            notes.append(
+                f"cross-correlation offset is not clear-cut (r {sync.peak:.3f}, next"
+                f" best {sync.runner_up:.3f} at least 0.3 s away)"
+            )
+        return (
+            ClockMap(
+                sync.offset_s,
+                sync.fs_hz if fit_rate else fs,
+                "xcorr",
+                "xcorr" if fit_rate else "leg",
+            ),
+            sync,
+            notes,
+        )
     off = float(link.offset_s)
     sync = None
     if check_offset:
@@ -293,8 +306,10 @@ def _leg_clock(trial: Trial, run: LegRun, track: PlateTrack, *, offset: str, clo
         rate = cross_correlate(gyr, fs, track, fixed_offset_s=off)
         if rate is not None and rate.peak >= 0.7:
             return ClockMap(off, rate.fs_hz, "manifest", "xcorr"), rate, notes
-        notes.append("the clock rate could not be aligned on the mocap (weak correlation):"
-                     " the leg's own rate maps its samples")
+        notes.append(
+            "the clock rate could not be aligned on the mocap (weak correlation):"
+            " the leg's own rate maps its samples"
+        )
     return ClockMap(off, fs, "manifest", "leg"), sync, notes
 
 
@@ -346,8 +361,9 @@ def match_leg(
     side = rec.side
     where = _where(trial, side)
     if trial.mocap is None or side not in trial.mocap_links:
-        raise InputError(f"{where}: no mocap for this leg; give mocap_path and mocap_markers"
-                         " in the manifest")
+        raise InputError(
+            f"{where}: no mocap for this leg; give mocap_path and mocap_markers in the manifest"
+        )
     link = trial.mocap_links[side]
     track = plate_track(trial.mocap, link.markers, max_gap_s=max_gap_s, where=where)
     src = trial.mocap.source or "mocap"
@@ -364,8 +380,9 @@ def match_leg(
                 f" mocap clock, with mocap_offset_s {link.offset_s:g}) do not overlap in time;"
                 " check mocap_offset_s and that the mocap file is this trial's"
             )
-    cm, sync, clock_notes = _leg_clock(trial, run, track, offset=offset, clock=clock,
-                                       check_offset=check_offset)
+    cm, sync, clock_notes = _leg_clock(
+        trial, run, track, offset=offset, clock=clock, check_offset=check_offset
+    )
     notes += clock_notes
     a, b = cm.to_mocap(0), cm.to_mocap(n - 1)
     coverage = max(0.0, min(b, t_m1) - max(a, t_m0)) / max(b - a, 1e-9)
@@ -375,9 +392,11 @@ def match_leg(
             " mocap clock) do not overlap in time; check mocap_offset_s and the mocap file"
         )
     if coverage < 0.999:
-        notes.append(f"partial overlap: the mocap recording covers {100 * coverage:.0f} % of the"
-                     f" IMU's (mocap {t_m0:.2f}-{t_m1:.2f} s, IMU {a:.2f}-{b:.2f} s); strides"
-                     " outside it are excluded")
+        notes.append(
+            f"partial overlap: the mocap recording covers {100 * coverage:.0f} % of the"
+            f" IMU's (mocap {t_m0:.2f}-{t_m1:.2f} s, IMU {a:.2f}-{b:.2f} s); strides"
+            " outside it are excluded"
+        )
     inside = (track.time_s >= a) & (track.time_s <= b)
     if not (track.valid & inside).any():
         notes.append("the plate is never seen while the IMU records: no stride is captured")
@@ -421,8 +440,9 @@ def match_leg(
     else:
         ev_s = ev_e = np.full(s.n, np.nan)
     dur = np.where(succ, ev_e - ev_s, np.nan)
-    rev3, revh, okq = reference_strides(track, np.where(succ, ev_s, t_m0),
-                                        np.where(succ, ev_e, t_m0))
+    rev3, revh, okq = reference_strides(
+        track, np.where(succ, ev_s, t_m0), np.where(succ, ev_e, t_m0)
+    )
     okq &= succ & cap
     rev3, revh = np.where(okq, rev3, np.nan), np.where(okq, revh, np.nan)
 
@@ -470,8 +490,11 @@ def match_leg(
 def match_trial(trial_run: TrialRun, **kwargs) -> dict[str, LegMatch]:
     """:func:`match_leg` for every leg of a processed trial that has mocap."""
     t = trial_run.trial
-    return {side: match_leg(t, leg, **kwargs) for side, leg in trial_run.legs.items()
-            if t.mocap is not None and side in t.mocap_links}
+    return {
+        side: match_leg(t, leg, **kwargs)
+        for side, leg in trial_run.legs.items()
+        if t.mocap is not None and side in t.mocap_links
+    }
 
 
 @dataclass(frozen=True)
@@ -506,26 +529,42 @@ class Evaluation:
     notes: tuple[tuple[str, str, str, str], ...]
 
 
-def strides_frame(runs: Iterable[TrialRun], matches: Iterable[LegMatch], length: str) -> pd.DataFrame:
+def strides_frame(
+    runs: Iterable[TrialRun], matches: Iterable[LegMatch], length: str
+) -> pd.DataFrame:
     """The stride table with the reference beside it, one row per IMU stride."""
     runs = list(runs)
     base = strides_table(runs)
     by_key = {(m.subject, m.trial, m.side): m for m in matches}
     extra = []
-    fs_info = {(r.trial.subject, r.trial.trial, side): (leg.fs_hz, leg.fs_source, leg.recording.device)
-               for r in runs for side, leg in r.legs.items()}
+    fs_info = {
+        (r.trial.subject, r.trial.trial, side): (leg.fs_hz, leg.fs_source, leg.recording.device)
+        for r in runs
+        for side, leg in r.legs.items()
+    }
     groups = {(r.trial.subject, r.trial.trial): r.trial.group for r in runs}
     for row in base[["subject", "trial", "side", "stride"]].itertuples(index=False):
         key = (row.subject, row.trial, row.side)
         fs, fs_src, dev = fs_info[key]
         m = by_key.get(key)
         k = int(row.stride)
-        rec = {"group": groups[(row.subject, row.trial)], "device": dev, "fs_used_hz": fs,
-               "fs_source": fs_src}
+        rec = {
+            "group": groups[(row.subject, row.trial)],
+            "device": dev,
+            "fs_used_hz": fs,
+            "fs_source": fs_src,
+        }
         if m is None:
-            rec.update(ref_length_m=np.nan, ref_length_3d_m=np.nan, ref_length_horizontal_m=np.nan,
-                       captured=False, t_start_mocap_s=np.nan, t_end_mocap_s=np.nan,
-                       mocap_duration_s=np.nan, ref_events_length_m=np.nan)
+            rec.update(
+                ref_length_m=np.nan,
+                ref_length_3d_m=np.nan,
+                ref_length_horizontal_m=np.nan,
+                captured=False,
+                t_start_mocap_s=np.nan,
+                t_end_mocap_s=np.nan,
+                mocap_duration_s=np.nan,
+                ref_events_length_m=np.nan,
+            )
         else:
             rec.update(
                 ref_length_m=(m.ref_length_m if length == "3d" else m.ref_length_horizontal_m)[k],
@@ -535,8 +574,9 @@ def strides_frame(runs: Iterable[TrialRun], matches: Iterable[LegMatch], length:
                 t_start_mocap_s=m.t_start_s[k],
                 t_end_mocap_s=m.t_end_s[k],
                 mocap_duration_s=m.mocap_duration_s[k],
-                ref_events_length_m=(m.ref_events_length_m if length == "3d"
-                                     else m.ref_events_length_horizontal_m)[k],
+                ref_events_length_m=(
+                    m.ref_events_length_m if length == "3d" else m.ref_events_length_horizontal_m
+                )[k],
             )
         extra.append(rec)
     ext = pd.DataFrame(extra, index=base.index)
@@ -545,23 +585,54 @@ def strides_frame(runs: Iterable[TrialRun], matches: Iterable[LegMatch], length:
     out["eps_mm"] = 1000.0 * (imu - out["ref_length_m"])
     out["eps_pct"] = 100.0 * (imu - out["ref_length_m"]) / out["ref_length_m"]
     out["included"] = out["captured"].astype(bool) & (out["flags"] == "")
-    cols = [c for c in base.columns if c != "flags"] + ["flags", "group", "device", "fs_used_hz",
-                                                        "fs_source", "ref_length_m", "eps_mm",
-                                                        "eps_pct", "included", "captured",
-                                                        "ref_length_3d_m",
-                                                        "ref_length_horizontal_m",
-                                                        "t_start_mocap_s", "t_end_mocap_s",
-                                                        "mocap_duration_s",
-                                                        "ref_events_length_m"]
+    cols = [c for c in base.columns if c != "flags"] + [
+        "flags",
+        "group",
+        "device",
+        "fs_used_hz",
+        "fs_source",
+        "ref_length_m",
+        "eps_mm",
+        "eps_pct",
+        "included",
+        "captured",
+        "ref_length_3d_m",
+        "ref_length_horizontal_m",
+        "t_start_mocap_s",
+        "t_end_mocap_s",
+        "mocap_duration_s",
+        "ref_events_length_m",
+    ]
     return out[cols]
 
 
 CONTACT_COLUMNS = [
-    "subject", "trial", "side", "n_imu_contacts", "n_mocap_events", "n_matched",
-    "lag_mean_ms", "lag_sd_ms", "n_mocap_strides", "duration_diff_mean_ms",
-    "duration_diff_sd_ms", "offset_s", "offset_source", "clock_fs_hz", "clock_fs_source",
-    "fs_used_hz", "fs_source", "sync_r", "frames_seen", "frames_rebuilt", "frames_filled",
-    "n_long_gaps", "coverage", "n_strides", "n_captured", "n_included",
+    "subject",
+    "trial",
+    "side",
+    "n_imu_contacts",
+    "n_mocap_events",
+    "n_matched",
+    "lag_mean_ms",
+    "lag_sd_ms",
+    "n_mocap_strides",
+    "duration_diff_mean_ms",
+    "duration_diff_sd_ms",
+    "offset_s",
+    "offset_source",
+    "clock_fs_hz",
+    "clock_fs_source",
+    "fs_used_hz",
+    "fs_source",
+    "sync_r",
+    "frames_seen",
+    "frames_rebuilt",
+    "frames_filled",
+    "n_long_gaps",
+    "coverage",
+    "n_strides",
+    "n_captured",
+    "n_included",
 ]
 
 
@@ -576,24 +647,36 @@ def contacts_frame(matches: Iterable[LegMatch]) -> pd.DataFrame:
         lag = 1000.0 * m.contact_lag_s
         dd = 1000.0 * (m.imu_duration_s - m.mocap_duration_s)
         dd = dd[np.isfinite(dd)]
-        rows.append({
-            "subject": m.subject, "trial": m.trial, "side": m.side,
-            "n_imu_contacts": int(m.contact_i.size), "n_mocap_events": m.events.n,
-            "n_matched": int(lag.size),
-            "lag_mean_ms": float(np.mean(lag)) if lag.size else np.nan,
-            "lag_sd_ms": float(np.std(lag, ddof=1)) if lag.size > 1 else np.nan,
-            "n_mocap_strides": int(dd.size),
-            "duration_diff_mean_ms": float(np.mean(dd)) if dd.size else np.nan,
-            "duration_diff_sd_ms": float(np.std(dd, ddof=1)) if dd.size > 1 else np.nan,
-            "offset_s": m.clock.offset_s, "offset_source": m.clock.offset_source,
-            "clock_fs_hz": m.clock.fs_hz, "clock_fs_source": m.clock.fs_source,
-            "fs_used_hz": m.fs_used_hz, "fs_source": m.fs_source,
-            "sync_r": m.sync.peak if m.sync is not None else np.nan,
-            "frames_seen": m.frames_seen, "frames_rebuilt": m.frames_rebuilt,
-            "frames_filled": m.frames_filled, "n_long_gaps": len(m.long_gaps_s),
-            "coverage": m.coverage, "n_strides": m.n, "n_captured": int(m.captured.sum()),
-            "n_included": int(m.included.sum()),
-        })
+        rows.append(
+            {
+                "subject": m.subject,
+                "trial": m.trial,
+                "side": m.side,
+                "n_imu_contacts": int(m.contact_i.size),
+                "n_mocap_events": m.events.n,
+                "n_matched": int(lag.size),
+                "lag_mean_ms": float(np.mean(lag)) if lag.size else np.nan,
+                "lag_sd_ms": float(np.std(lag, ddof=1)) if lag.size > 1 else np.nan,
+                "n_mocap_strides": int(dd.size),
+                "duration_diff_mean_ms": float(np.mean(dd)) if dd.size else np.nan,
+                "duration_diff_sd_ms": float(np.std(dd, ddof=1)) if dd.size > 1 else np.nan,
+                "offset_s": m.clock.offset_s,
+                "offset_source": m.clock.offset_source,
+                "clock_fs_hz": m.clock.fs_hz,
+                "clock_fs_source": m.clock.fs_source,
+                "fs_used_hz": m.fs_used_hz,
+                "fs_source": m.fs_source,
+                "sync_r": m.sync.peak if m.sync is not None else np.nan,
+                "frames_seen": m.frames_seen,
+                "frames_rebuilt": m.frames_rebuilt,
+                "frames_filled": m.frames_filled,
+                "n_long_gaps": len(m.long_gaps_s),
+                "coverage": m.coverage,
+                "n_strides": m.n,
+                "n_captured": int(m.captured.sum()),
+                "n_included": int(m.included.sum()),
+            }
+        )
     return pd.DataFrame(rows, columns=CONTACT_COLUMNS)
 
 
@@ -643,36 +726,55 @@ def evaluate_study(
             continue
         if progress is not None:
             progress(t)
-        run = process_trial(t, calibration=calibration, fs_option=fs_option,
-                            base=LegParams() if base is None else base,
-                            allow_other_devices=allow_other_devices, ic_feature=ic_feature)
+        run = process_trial(
+            t,
+            calibration=calibration,
+            fs_option=fs_option,
+            base=LegParams() if base is None else base,
+            allow_other_devices=allow_other_devices,
+            ic_feature=ic_feature,
+        )
         runs.append(run)
         for side, leg in run.legs.items():
             if side not in t.mocap_links:
                 notes.append((t.subject, t.trial, side, "no mocap markers for this leg: skipped"))
                 continue
-            m = match_leg(t, leg, offset=offset, clock=clock, max_gap_s=max_gap_s,
-                          tolerance_s=tolerance_s, check_offset=check_offset)
+            m = match_leg(
+                t,
+                leg,
+                offset=offset,
+                clock=clock,
+                max_gap_s=max_gap_s,
+                tolerance_s=tolerance_s,
+                check_offset=check_offset,
+            )
             matches.append(m)
             notes += [(t.subject, t.trial, side, x) for x in m.notes]
             notes += [(t.subject, t.trial, side, f"runtime: {x}") for x in leg.notes]
     if not matches:
-        raise InputError("no trial of the study has mocap for any leg; give mocap_path and"
-                         " mocap_markers in the manifest")
+        raise InputError(
+            "no trial of the study has mocap for any leg; give mocap_path and"
+            " mocap_markers in the manifest"
+        )
     strides = strides_frame(runs, matches, length)
     table = agreement_table(
-        strides.assign(imu_m=strides["length_m" if length == "3d" else "length_horizontal_m"],
-                       ref_m=strides["ref_length_m"]),
+        strides.assign(
+            imu_m=strides["length_m" if length == "3d" else "length_horizontal_m"],
+            ref_m=strides["ref_length_m"],
+        ),
         length=length,
     )
-    return Evaluation(tuple(runs), tuple(matches), strides, table, contacts_frame(matches),
-                      length, tuple(notes))
+    return Evaluation(
+        tuple(runs), tuple(matches), strides, table, contacts_frame(matches), length, tuple(notes)
+    )
 
 
 FIGURE_MODES = ("first", "all", "none")
 
 
-def evaluation_markdown(ev: Evaluation, title: str = "Agreement of IMU and mocap stride lengths") -> str:
+def evaluation_markdown(
+    ev: Evaluation, title: str = "Agreement of IMU and mocap stride lengths"
+) -> str:
     """``agreement.md``: Table 1, the contacts' timing against the mocap, the notes."""
     from .mocap_events import RULE
     from .stats import agreement_markdown
@@ -680,28 +782,40 @@ def evaluation_markdown(ev: Evaluation, title: str = "Agreement of IMU and mocap
     lines = [agreement_markdown(ev.agreement, title)]
     c = ev.contacts
     n_inc = int(ev.strides["included"].sum())
-    lines.append(f"{n_inc} of {len(ev.strides)} IMU strides counted (captured in full by the"
-                 " mocap and not flagged by the runtime).\n")
+    lines.append(
+        f"{n_inc} of {len(ev.strides)} IMU strides counted (captured in full by the"
+        " mocap and not flagged by the runtime).\n"
+    )
     lines.append("## Initial contacts: IMU against mocap events\n")
-    lines.append(f"Mocap events: {RULE} (independent of the IMU). Lag = IMU contact mapped"
-                 " onto the mocap clock minus its mocap event; duration difference = IMU"
-                 " stride duration on its own clock minus the mocap's.\n")
-    lines.append("| subject | side | matched / IMU contacts | lag mean (ms) | lag SD (ms) "
-                 "| strides with both durations | duration diff mean (ms) | SD (ms) "
-                 "| clock rate (Hz) |")
+    lines.append(
+        f"Mocap events: {RULE} (independent of the IMU). Lag = IMU contact mapped"
+        " onto the mocap clock minus its mocap event; duration difference = IMU"
+        " stride duration on its own clock minus the mocap's.\n"
+    )
+    lines.append(
+        "| subject | side | matched / IMU contacts | lag mean (ms) | lag SD (ms) "
+        "| strides with both durations | duration diff mean (ms) | SD (ms) "
+        "| clock rate (Hz) |"
+    )
     lines.append("|" + "---|" * 9)
     for (subject, side), g in c.groupby(["subject", "side"], sort=False):
         lag_n = g.n_matched.sum()
         lag = _pooled(g.lag_mean_ms, g.lag_sd_ms, g.n_matched)
         dd = _pooled(g.duration_diff_mean_ms, g.duration_diff_sd_ms, g.n_mocap_strides)
-        fs = ", ".join(f"{v:.3f} ({s})" for v, s in
-                       dict.fromkeys(zip(g.clock_fs_hz.round(3), g.clock_fs_source, strict=True)))
+        fs = ", ".join(
+            f"{v:.3f} ({s})"
+            for v, s in dict.fromkeys(zip(g.clock_fs_hz.round(3), g.clock_fs_source, strict=True))
+        )
         if len(fs) > 60:
-            fs = (f"{g.clock_fs_hz.min():.3f}-{g.clock_fs_hz.max():.3f}"
-                  f" ({', '.join(sorted(set(g.clock_fs_source)))})")
-        lines.append(f"| {subject} | {side} | {lag_n} / {g.n_imu_contacts.sum()} | {lag[0]:.1f} "
-                     f"| {lag[1]:.1f} | {g.n_mocap_strides.sum()} | {dd[0]:.1f} | {dd[1]:.1f} "
-                     f"| {fs} |")
+            fs = (
+                f"{g.clock_fs_hz.min():.3f}-{g.clock_fs_hz.max():.3f}"
+                f" ({', '.join(sorted(set(g.clock_fs_source)))})"
+            )
+        lines.append(
+            f"| {subject} | {side} | {lag_n} / {g.n_imu_contacts.sum()} | {lag[0]:.1f} "
+            f"| {lag[1]:.1f} | {g.n_mocap_strides.sum()} | {dd[0]:.1f} | {dd[1]:.1f} "
+            f"| {fs} |"
+        )
     lines.append("")
     if ev.notes:
         lines.append("## Notes\n")
@@ -727,8 +841,9 @@ def _pooled(means, sds, ns) -> tuple[float, float]:
     return (mean, float(np.sqrt(ss / (n.sum() - 1))))
 
 
-def write_evaluation(ev: Evaluation, out_dir, *, force: bool = False,
-                     figures: str = "first") -> list:
+def write_evaluation(
+    ev: Evaluation, out_dir, *, force: bool = False, figures: str = "first"
+) -> list:
     """Write ``agreement.csv``, ``strides.csv``, ``contacts.csv``, ``agreement.md`` and
     the figures under ``out_dir``; every file atomic, none overwritten without ``force``.
 
@@ -757,8 +872,11 @@ def write_evaluation(ev: Evaluation, out_dir, *, force: bool = False,
     for p in targets:  # refuse before writing anything
         check_writable(p, force)
     written = []
-    for frame, name in ((ev.agreement, "agreement.csv"), (ev.strides, "strides.csv"),
-                        (ev.contacts, "contacts.csv")):
+    for frame, name in (
+        (ev.agreement, "agreement.csv"),
+        (ev.strides, "strides.csv"),
+        (ev.contacts, "contacts.csv"),
+    ):
         with atomic_path(out / name) as tmp:
             frame.to_csv(tmp, index=False)
         written.append(out / name)
@@ -789,9 +907,13 @@ def _figure_plan(ev: Evaluation, figures: str) -> list:
         d = inc[inc["subject"] == subject]
 
         def agree(d=d, subject=subject):
-            return plot_agreement(d[imu_col].to_numpy(float), d["ref_length_m"].to_numpy(float),
-                                  d["side"].to_numpy(), f"{subject}: stride length, IMU against"
-                                  f" mocap ({len(d)} strides)", ev.length)
+            return plot_agreement(
+                d[imu_col].to_numpy(float),
+                d["ref_length_m"].to_numpy(float),
+                d["side"].to_numpy(),
+                f"{subject}: stride length, IMU against mocap ({len(d)} strides)",
+                ev.length,
+            )
 
         plan.append((f"{_safe(subject)}_agreement.png", agree))
         legs = [m for m in ev.matches if m.subject == subject]
@@ -808,14 +930,26 @@ def _figure_plan(ev: Evaluation, figures: str) -> list:
                 track = plate_track(t.mocap, t.mocap_links[m.side].markers)
                 at_c, _ = sample_track(track, m.contact_t_s)
                 at_e, _ = sample_track(track, m.events.times_s)
-                return plot_trajectories(leg.result.position_m, leg.result.contacts,
-                                         track.position_m, at_c, at_e, up_axis=track.up_axis,
-                                         title=f"{stem}: trajectory")
+                return plot_trajectories(
+                    leg.result.position_m,
+                    leg.result.contacts,
+                    track.position_m,
+                    at_c,
+                    at_e,
+                    up_axis=track.up_axis,
+                    title=f"{stem}: trajectory",
+                )
 
             def jerk(leg=leg, stem=stem):
                 r = leg.result
-                return plot_jerkage(leg.recording.acc_m_s2, r.feature, r.contacts, leg.fs_hz,
-                                    r.stance, f"{stem}: acceleration and jerkage")
+                return plot_jerkage(
+                    leg.recording.acc_m_s2,
+                    r.feature,
+                    r.contacts,
+                    leg.fs_hz,
+                    r.stance,
+                    f"{stem}: acceleration and jerkage",
+                )
 
             plan.append((f"{stem}_trajectory.png", traj))
             plan.append((f"{stem}_jerkage.png", jerk))

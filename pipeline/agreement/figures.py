@@ -30,8 +30,13 @@ def _legend(ax, loc: str) -> None:
         ax.legend(loc=loc, fontsize=8)
 
 
-def plot_agreement(imu_m: np.ndarray, ref_m: np.ndarray, side: np.ndarray, title: str = "",
-                   length: str = "horizontal"):
+def plot_agreement(
+    imu_m: np.ndarray,
+    ref_m: np.ndarray,
+    side: np.ndarray,
+    title: str = "",
+    length: str = "horizontal",
+):
     """Agreement of one subject's strides.
 
     Parameters
@@ -48,9 +53,18 @@ def plot_agreement(imu_m: np.ndarray, ref_m: np.ndarray, side: np.ndarray, title
     for s, c in _COLOURS.items():
         sel = side == s
         if sel.any():
-            ax1.plot(ref[sel], imu[sel], "o", color=c, ms=5, alpha=0.8, label=f"{s} (n={sel.sum()})")
-            ax2.plot(0.5 * (imu[sel] + ref[sel]), 1000 * (imu[sel] - ref[sel]), "o", color=c,
-                     ms=5, alpha=0.8, label=s)
+            ax1.plot(
+                ref[sel], imu[sel], "o", color=c, ms=5, alpha=0.8, label=f"{s} (n={sel.sum()})"
+            )
+            ax2.plot(
+                0.5 * (imu[sel] + ref[sel]),
+                1000 * (imu[sel] - ref[sel]),
+                "o",
+                color=c,
+                ms=5,
+                alpha=0.8,
+                label=s,
+            )
     if imu.size:
         lo = float(min(imu.min(), ref.min()))
         hi = float(max(imu.max(), ref.max()))
@@ -60,9 +74,11 @@ def plot_agreement(imu_m: np.ndarray, ref_m: np.ndarray, side: np.ndarray, title
         ax1.set_ylim(lo - pad, hi + pad)
         a = agreement(imu, ref)
         if np.isfinite(a.eps_sd_mm):
-            for v, ls, lab in ((a.eps_mean_mm, "-", f"bias {a.eps_mean_mm:.1f} mm"),
-                               (a.loa_low_mm, ":", f"-{LOA_Z} SD {a.loa_low_mm:.1f} mm"),
-                               (a.loa_high_mm, ":", f"+{LOA_Z} SD {a.loa_high_mm:.1f} mm")):
+            for v, ls, lab in (
+                (a.eps_mean_mm, "-", f"bias {a.eps_mean_mm:.1f} mm"),
+                (a.loa_low_mm, ":", f"-{LOA_Z} SD {a.loa_low_mm:.1f} mm"),
+                (a.loa_high_mm, ":", f"+{LOA_Z} SD {a.loa_high_mm:.1f} mm"),
+            ):
                 ax2.axhline(v, color="k", ls=ls, lw=1, label=lab)
     ax2.axhline(0.0, color="0.6", lw=0.8)
     ax1.set_aspect("equal", adjustable="box")
@@ -112,10 +128,12 @@ def plot_trajectories(
     c = np.asarray(imu_contacts, dtype=np.int64)
     p = _along_x(np.asarray(imu_position_m, dtype=np.float64), c)
     m = np.asarray(mocap_position_m)
-    for col, (pos, pts, xy, name) in enumerate((
-        (p, p[c] if c.size else np.zeros((0, 3)), (0, 1, 2), "IMU"),
-        (m, np.asarray(mocap_at_contacts_m), (h[0], h[1], up_axis), "mocap"),
-    )):
+    for col, (pos, pts, xy, name) in enumerate(
+        (
+            (p, p[c] if c.size else np.zeros((0, 3)), (0, 1, 2), "IMU"),
+            (m, np.asarray(mocap_at_contacts_m), (h[0], h[1], up_axis), "mocap"),
+        )
+    ):
         ax_top, ax_side = axes[0, col], axes[1, col]
         ax_top.plot(pos[:, xy[0]], pos[:, xy[1]], lw=1)
         ax_top.plot(pts[:, xy[0]], pts[:, xy[1]], "r*", ms=8, label="IMU initial contact")
@@ -129,8 +147,9 @@ def plot_trajectories(
         ax_top.set_ylabel(f"{names[xy[1]]} (m)")
         ax_side.set_ylabel(f"{names[xy[2]]} (m)")
         ax_side.set_xlabel(f"{names[xy[0]]} (m)")
-        ax_top.set_title(f"{name}" + (" (origin at the start, walk along x)" if col == 0
-                                      else " (lab frame)"))
+        ax_top.set_title(
+            f"{name}" + (" (origin at the start, walk along x)" if col == 0 else " (lab frame)")
+        )
         _legend(ax_top, loc="best")
     if title:
         fig.suptitle(title)

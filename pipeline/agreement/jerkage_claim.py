@@ -67,8 +67,9 @@ class DetectionScore(NamedTuple):
     timing_mae_ms: float
 
 
-def score_detections(detected_s: np.ndarray, true_s: np.ndarray,
-                     tolerance_s: float = TOLERANCE_S) -> DetectionScore:
+def score_detections(
+    detected_s: np.ndarray, true_s: np.ndarray, tolerance_s: float = TOLERANCE_S
+) -> DetectionScore:
     """Score detections ``(d,)`` against true times ``(t,)`` (seconds, one clock)."""
     det = np.sort(np.asarray(detected_s, dtype=np.float64))
     tru = np.sort(np.asarray(true_s, dtype=np.float64))
@@ -81,8 +82,14 @@ def score_detections(detected_s: np.ndarray, true_s: np.ndarray,
     f1 = 2 * tp / (det.size + tru.size) if det.size + tru.size else np.nan
     err = 1000.0 * (det[m >= 0] - tru[m[m >= 0]])
     return DetectionScore(
-        n_true=int(tru.size), n_detected=int(det.size), tp=tp, fp=fp, fn=fn,
-        precision=float(prec), recall=float(rec), f1=float(f1),
+        n_true=int(tru.size),
+        n_detected=int(det.size),
+        tp=tp,
+        fp=fp,
+        fn=fn,
+        precision=float(prec),
+        recall=float(rec),
+        f1=float(f1),
         timing_mean_ms=float(np.mean(err)) if err.size else np.nan,
         timing_sd_ms=float(np.std(err, ddof=1)) if err.size > 1 else np.nan,
         timing_mae_ms=float(np.mean(np.abs(err))) if err.size else np.nan,
@@ -148,8 +155,14 @@ def claim_table(
     params = LegParams() if params is None else params
     rows = []
     for cond in conditions:
-        sim = simulate_study("paper", seed=seed, n_trials=n_trials, mount=mount,
-                             floor=cond.floor, heel_strike_scale=cond.heel_strike_scale)
+        sim = simulate_study(
+            "paper",
+            seed=seed,
+            n_trials=n_trials,
+            mount=mount,
+            floor=cond.floor,
+            heel_strike_scale=cond.heel_strike_scale,
+        )
         for feature in features:
             pooled: dict[str, tuple[list, list]] = {}
             for st in sim.trials:
@@ -166,8 +179,15 @@ def claim_table(
                     t.append(lt.ic_time_s + base_s)
             for cls, (d, t) in pooled.items():
                 sc = score_detections(np.concatenate(d), np.concatenate(t), tolerance_s)
-                rows.append({"floor": cond.floor, "heel_strike": cond.heel_strike,
-                             "leg": cls, "feature": feature, **sc._asdict()})
+                rows.append(
+                    {
+                        "floor": cond.floor,
+                        "heel_strike": cond.heel_strike,
+                        "leg": cls,
+                        "feature": feature,
+                        **sc._asdict(),
+                    }
+                )
     return pd.DataFrame(rows)
 
 
@@ -177,13 +197,21 @@ def claim_summary(table: pd.DataFrame) -> pd.DataFrame:
     out = []
     for feature, g in table.groupby("feature", sort=False):
         tp, fp, fn = g.tp.sum(), g.fp.sum(), g.fn.sum()
-        out.append({
-            "feature": feature, "n_true": int(g.n_true.sum()), "tp": int(tp), "fp": int(fp),
-            "fn": int(fn), "precision": tp / (tp + fp) if tp + fp else np.nan,
-            "recall": tp / (tp + fn) if tp + fn else np.nan,
-            "f1": 2 * tp / (2 * tp + fp + fn) if tp + fp + fn else np.nan,
-            "f1_min": float(g.f1.min()), "f1_max": float(g.f1.max()),
-            "timing_mae_ms": float(np.average(g.timing_mae_ms.fillna(0), weights=g.tp))
-            if tp else np.nan,
-        })
+        out.append(
+            {
+                "feature": feature,
+                "n_true": int(g.n_true.sum()),
+                "tp": int(tp),
+                "fp": int(fp),
+                "fn": int(fn),
+                "precision": tp / (tp + fp) if tp + fp else np.nan,
+                "recall": tp / (tp + fn) if tp + fn else np.nan,
+                "f1": 2 * tp / (2 * tp + fp + fn) if tp + fp + fn else np.nan,
+                "f1_min": float(g.f1.min()),
+                "f1_max": float(g.f1.max()),
+                "timing_mae_ms": float(np.average(g.timing_mae_ms.fillna(0), weights=g.tp))
+                if tp
+                else np.nan,
+            }
+        )
     return pd.DataFrame(out)

@@ -140,8 +140,9 @@ def sagittal_rate(track: PlateTrack, direction: np.ndarray, lowpass_hz: float = 
     return out
 
 
-def _forward_speed(track: PlateTrack, direction: np.ndarray, s: int, e: int,
-                   lowpass_hz: float) -> np.ndarray:
+def _forward_speed(
+    track: PlateTrack, direction: np.ndarray, s: int, e: int, lowpass_hz: float
+) -> np.ndarray:
     """``(e - s,)`` low-passed velocity of the reference point along ``direction``."""
     x = track.position_m[s:e] @ direction
     v = np.gradient(x, track.time_s[s:e])
@@ -181,13 +182,27 @@ def mocap_contacts(
     direction = walk_direction(track)
     empty = np.zeros(0)
     if not np.isfinite(direction).all():
-        return MocapEvents(empty, np.zeros(0, dtype=np.int64), empty, empty, empty, direction,
-                           notes=("the plate travels less than 0.3 m in the mocap: no gait events",))
+        return MocapEvents(
+            empty,
+            np.zeros(0, dtype=np.int64),
+            empty,
+            empty,
+            empty,
+            direction,
+            notes=("the plate travels less than 0.3 m in the mocap: no gait events",),
+        )
     w = sagittal_rate(track, direction, lowpass_hz)
     fin = np.isfinite(w)
     if not fin.any():
-        return MocapEvents(empty, np.zeros(0, dtype=np.int64), empty, empty, empty, direction,
-                           notes=("no orientation of the plate (fewer than three markers seen)",))
+        return MocapEvents(
+            empty,
+            np.zeros(0, dtype=np.int64),
+            empty,
+            empty,
+            empty,
+            direction,
+            notes=("no orientation of the plate (fewer than three markers seen)",),
+        )
     level = np.percentile(w[fin], 99)
     height = max(rel_height * level, min_peak_rad_s)
     dist = max(1, int(round(min_interval_s * track.fs_hz)))
@@ -202,7 +217,7 @@ def mocap_contacts(
         walk = (track.position_m[e - 1] - track.position_m[s]) @ direction / (t[e - 1] - t[s])
         peaks = peaks[fwd[peaks] >= swing_speed_ratio * max(walk, 0.0)]
         for p in peaks:
-            after = np.flatnonzero((ws[p:-1] > 0) & (ws[p + 1:] <= 0))
+            after = np.flatnonzero((ws[p:-1] > 0) & (ws[p + 1 :] <= 0))
             if after.size == 0:
                 continue
             j = p + int(after[0])  # ws[j] > 0 >= ws[j + 1]

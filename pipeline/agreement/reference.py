@@ -217,8 +217,10 @@ def plate_track(
     ctx = f"'{src}' ({where})" if where else f"'{src}'"
     markers = tuple(markers)
     if not markers:
-        raise InputError(f"{ctx}: no mocap markers for this leg; list the plate's markers in the"
-                         " manifest's mocap_markers column")
+        raise InputError(
+            f"{ctx}: no mocap markers for this leg; list the plate's markers in the"
+            " manifest's mocap_markers column"
+        )
     pos = np.stack([mocap.marker(m) for m in markers], axis=1)  # (frames, k, 3)
     seen_mk = np.isfinite(pos).all(axis=2)
     for j, m in enumerate(markers):
@@ -277,7 +279,9 @@ def plate_track(
     )
 
 
-def _fill_gaps(t, position, rotation, status, max_frames, has_rotation) -> tuple[tuple[int, int], ...]:
+def _fill_gaps(
+    t, position, rotation, status, max_frames, has_rotation
+) -> tuple[tuple[int, int], ...]:
     """Fill short interior gaps in place; return the long ones."""
     valid = status != MISSING
     v_runs = runs(valid)
@@ -357,8 +361,12 @@ def sample_track(track: PlateTrack, t_s: np.ndarray) -> tuple[np.ndarray, np.nda
     if not ok.any():
         return out, ok
     v_runs = runs(track.valid)
-    run_of = np.searchsorted(v_runs[:, 0], np.searchsorted(track.time_s, t, side="right") - 1,
-                             side="right") - 1
+    run_of = (
+        np.searchsorted(
+            v_runs[:, 0], np.searchsorted(track.time_s, t, side="right") - 1, side="right"
+        )
+        - 1
+    )
     for r in np.unique(run_of[ok]):
         s, e = v_runs[r]
         sel = ok & (run_of == r)
@@ -383,7 +391,9 @@ class ReferenceStrides(NamedTuple):
     captured: np.ndarray
 
 
-def reference_strides(track: PlateTrack, t_start_s: np.ndarray, t_end_s: np.ndarray) -> ReferenceStrides:
+def reference_strides(
+    track: PlateTrack, t_start_s: np.ndarray, t_end_s: np.ndarray
+) -> ReferenceStrides:
     """The plate's displacement from ``t_start_s`` to ``t_end_s`` (mocap clock, ``(m,)``)."""
     t0 = np.asarray(t_start_s, dtype=np.float64)
     t1 = np.asarray(t_end_s, dtype=np.float64)

@@ -41,9 +41,24 @@ __all__ = [
 LOA_Z = 1.96
 
 AGREEMENT_COLUMNS = [
-    "side", "group", "n", "r", "eps_mean_mm", "eps_mean_pct", "eps_sd_mm", "eps_sd_pct",
-    "mae_mm", "mae_pct", "loa_low_mm", "loa_high_mm", "icc", "icc_ci_low", "icc_ci_high",
-    "imu_mean_m", "ref_mean_m", "length",
+    "side",
+    "group",
+    "n",
+    "r",
+    "eps_mean_mm",
+    "eps_mean_pct",
+    "eps_sd_mm",
+    "eps_sd_pct",
+    "mae_mm",
+    "mae_pct",
+    "loa_low_mm",
+    "loa_high_mm",
+    "icc",
+    "icc_ci_low",
+    "icc_ci_high",
+    "imu_mean_m",
+    "ref_mean_m",
+    "length",
 ]
 
 
@@ -104,7 +119,9 @@ def icc_a1(x: np.ndarray, y: np.ndarray, alpha: float = 0.05) -> tuple[float, fl
     # degenerate data (no spread between strides, round-off residuals) leave the
     # interval undefined: NaN rather than a warning
     with np.errstate(all="ignore"):
-        v = (a * msc + b * mse) ** 2 / ((a * msc) ** 2 / (k - 1) + (b * mse) ** 2 / ((n - 1) * (k - 1)))
+        v = (a * msc + b * mse) ** 2 / (
+            (a * msc) ** 2 / (k - 1) + (b * mse) ** 2 / ((n - 1) * (k - 1))
+        )
         f_hi = sps.f.ppf(1 - alpha / 2, n - 1, v)
         f_lo = sps.f.ppf(1 - alpha / 2, v, n - 1)
         lo = n * (msr - f_hi * mse) / (f_hi * (k * msc + (k * n - k - n) * mse) + n * msr)
@@ -119,7 +136,9 @@ def agreement(imu_m: np.ndarray, ref_m: np.ndarray) -> Agreement:
     x = np.asarray(imu_m, dtype=np.float64)
     y = np.asarray(ref_m, dtype=np.float64)
     if x.shape != y.shape or x.ndim != 1:
-        raise ValueError(f"imu and reference lengths must be two (n,) arrays, got {x.shape}, {y.shape}")
+        raise ValueError(
+            f"imu and reference lengths must be two (n,) arrays, got {x.shape}, {y.shape}"
+        )
     n = int(x.size)
     eps_mm = 1000.0 * (x - y)
     eps_pct = 100.0 * (x - y) / y if n else np.zeros(0)
@@ -191,16 +210,17 @@ def agreement_markdown(table: pd.DataFrame, title: str = "") -> str:
     """The table as Markdown, one block per side as in the seed's Table 1."""
     out = [f"## {title}", ""] if title else []
     names = {"left": "LEFT", "right": "RIGHT", "both": "LEFT & RIGHT"}
-    head = ("| group | N | R | eps mean (mm) | eps mean (%) | eps SD (mm) | eps SD (%) "
-            "| MAE (mm) | bias (mm) | 95 % LoA (mm) | ICC(A,1) [95 % CI] |")
+    head = (
+        "| group | N | R | eps mean (mm) | eps mean (%) | eps SD (mm) | eps SD (%) "
+        "| MAE (mm) | bias (mm) | 95 % LoA (mm) | ICC(A,1) [95 % CI] |"
+    )
     for side in ("left", "right", "both"):
         t = table[table["side"] == side]
         if t.empty:
             continue
         out += [f"**{names[side]}**", "", head, "|" + "---|" * 11]
         for _, r in t.iterrows():
-            loa = (f"{r.loa_low_mm:.1f} to {r.loa_high_mm:.1f}"
-                   if np.isfinite(r.loa_low_mm) else "")
+            loa = f"{r.loa_low_mm:.1f} to {r.loa_high_mm:.1f}" if np.isfinite(r.loa_low_mm) else ""
             icc = _fmt(r.icc, 3)
             if icc and np.isfinite(r.icc_ci_low):
                 icc += f" [{r.icc_ci_low:.3f}, {r.icc_ci_high:.3f}]"
@@ -211,8 +231,10 @@ def agreement_markdown(table: pd.DataFrame, title: str = "") -> str:
             )
         out.append("")
     length = str(table["length"].iloc[0]) if len(table) else "horizontal"
-    out.append(f"eps = IMU - mocap reference, on {length} stride length; % of the reference per"
-               " stride. LoA: Bland-Altman bias -+ 1.96 SD. ICC(A,1): two-way random effects,"
-               " absolute agreement, single measurement (McGraw and Wong 1996; Shrout and"
-               " Fleiss ICC(2,1)).")
+    out.append(
+        f"eps = IMU - mocap reference, on {length} stride length; % of the reference per"
+        " stride. LoA: Bland-Altman bias -+ 1.96 SD. ICC(A,1): two-way random effects,"
+        " absolute agreement, single measurement (McGraw and Wong 1996; Shrout and"
+        " Fleiss ICC(2,1))."
+    )
     return "\n".join(out) + "\n"

@@ -17,8 +17,7 @@ import numpy as np
 
 from ..errors import InputError, where
 
-__all__ = ["Table", "read_text", "read_table", "numeric_block", "fast_columns",
-           "stack_columns"]
+__all__ = ["Table", "read_text", "read_table", "numeric_block", "fast_columns", "stack_columns"]
 
 _CONTROL = re.compile("[\x00-\x08\x0b\x0c\x0e-\x1f\x7f]")
 _NOT_CONTROL = bytes(b for b in range(256) if not (b < 32 and b not in (9, 10, 13) or b == 127))

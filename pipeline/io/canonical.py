@@ -77,8 +77,7 @@ def parse_canonical(path: Path, text: str) -> RawImu:
     return _parse(path, table.header[0], table, None, table.lines)
 
 
-def _parse(path: Path, header, table: Table | None, fast: list[np.ndarray] | None,
-           lines) -> RawImu:
+def _parse(path: Path, header, table: Table | None, fast: list[np.ndarray] | None, lines) -> RawImu:
     seen: dict[str, int] = {}
     for j, name in enumerate(header):
         if name in seen:

@@ -157,8 +157,16 @@ def read_imu(
         raw = parse_canonical_bytes(p, p.read_bytes())  # fast path, see its docstring
     if raw is not None:
         raw.notes.insert(0, "format: canonical")
-        return finish(raw, side=side, fs_nominal_hz=fs_nominal_hz, subject=subject,
-                      trial=trial, device=device, acc_unit=acc_unit, gyr_unit=gyr_unit)
+        return finish(
+            raw,
+            side=side,
+            fs_nominal_hz=fs_nominal_hz,
+            subject=subject,
+            trial=trial,
+            device=device,
+            acc_unit=acc_unit,
+            gyr_unit=gyr_unit,
+        )
     text = read_text(p)
     if fmt is None:
         fmt = detect_format(p, text=text)

@@ -380,8 +380,11 @@ def read_manifest(path: str | os.PathLike, *, load: bool = True) -> Study:
             else:
                 recs[row.side] = _placeholder(row)
             if row.mocap_path is not None:
-                links[row.side] = MocapLink(markers=row.mocap_markers, offset_s=row.mocap_offset_s,
-                                            offset_given=row.mocap_offset_given)
+                links[row.side] = MocapLink(
+                    markers=row.mocap_markers,
+                    offset_s=row.mocap_offset_s,
+                    offset_given=row.mocap_offset_given,
+                )
                 if load and mocap is None:
                     key = (row.mocap_path.resolve(), row.mocap_fs_hz, row.mocap_up)
                     if key not in mocap_cache:
