@@ -902,7 +902,7 @@ def bench_batching():
     def lm(u, a):
         sol = optx.least_squares(
             F._residual_fn,
-            optx.LevenbergMarquardt(rtol=1e-6, atol=1e-8),
+            F.lm_solver(),
             u,
             a,
             max_steps=40,

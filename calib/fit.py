@@ -46,6 +46,13 @@ DEFAULT_TEMPERATURES = (0.05, 0.02, 0.005)
 #: Range of each kind of value, as (low, high); rates relative to the nominal rate.
 BOUNDS = {"threshold": (0.05, 5.0), "fs": (0.97, 1.03), "scale": (0.8, 1.25)}
 SOLVER_NAME = "optimistix.LevenbergMarquardt (rtol 1e-6, atol 1e-8)"
+
+
+def lm_solver() -> optx.LevenbergMarquardt:
+    """The fit's solver (named by :data:`SOLVER_NAME`)."""
+    return optx.LevenbergMarquardt(rtol=1e-6, atol=1e-8)
+
+
 FALLBACK_NAME = "optimistix.Dogleg (trust region) after a Levenberg-Marquardt failure"
 
 
@@ -176,7 +183,7 @@ def _least_squares(u0, args, max_steps: int):
     # stop (rtol 1e-2), and softer temperatures stopped at 1e-4, were tried and refused:
     # on a 60-wearer cohort they sent 4 fits into the spurious basin of tiny thresholds
     # (a threshold at its 0.05 bound) that the full stop avoids.
-    solver = optx.LevenbergMarquardt(rtol=1e-6, atol=1e-8)
+    solver = lm_solver()
     sol = optx.least_squares(_residual_fn, solver, u0, args, max_steps=max_steps, throw=False)
     ok = bool(sol.result == optx.RESULTS.successful)
     name = SOLVER_NAME

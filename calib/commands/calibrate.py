@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from . import _options
+
 
 def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("study", metavar="STUDY", help="manifest CSV (or one recording)")
@@ -44,18 +46,8 @@ def configure(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="a single recording is a closed loop (for --objective loop)",
     )
-    p.add_argument(
-        "--zupt",
-        choices=["plain", "pivot"],
-        default="plain",
-        help="stance velocity: zero, or pivoting about the ankle (shank mounting)",
-    )
-    p.add_argument(
-        "--edge",
-        choices=["rest", "matlab", "scipy"],
-        default="rest",
-        help="edge handling of the stance filters (see pipeline.stance)",
-    )
+    _options.add_zupt(p)
+    _options.add_edge(p)
     p.add_argument("--force", action="store_true", help="overwrite an existing --out")
 
 

@@ -10,16 +10,13 @@ from __future__ import annotations
 import argparse
 import sys
 
+from . import _options
+
 
 def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("input", metavar="STUDY", help="a manifest CSV whose rows name mocap files")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
-    p.add_argument("--calibration", help="calibration file to apply (gaitcal calibrate)")
-    p.add_argument(
-        "--allow-other-devices",
-        action="store_true",
-        help="apply the calibration's per-side values to devices it does not know",
-    )
+    _options.add_calibration(p)
     p.add_argument(
         "--length",
         choices=["horizontal", "3d"],
@@ -59,27 +56,9 @@ def configure(p: argparse.ArgumentParser) -> None:
         default="first",
         help="figures per subject: of its first trial (default), all, none",
     )
-    p.add_argument(
-        "--fs", type=float, help="sampling rate in Hz (overrides time stamps and nominal)"
-    )
-    p.add_argument(
-        "--threshold",
-        type=float,
-        metavar="M_S2",
-        help="stationary threshold in m/s^2 (default 0.05 g = 0.49)",
-    )
-    p.add_argument(
-        "--zupt",
-        choices=["plain", "pivot"],
-        default="plain",
-        help="stance velocity: zero, or pivoting about the ankle (shank mounting)",
-    )
-    p.add_argument(
-        "--contacts",
-        choices=["jerkage", "acc"],
-        default="jerkage",
-        help="feature for initial contacts (the seed's jerkage, or raw |a|)",
-    )
+    _options.add_rate_and_threshold(p)
+    _options.add_zupt(p)
+    _options.add_contacts(p)
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
 
 

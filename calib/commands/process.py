@@ -9,18 +9,15 @@ import argparse
 import sys
 from pathlib import Path
 
+from . import _options
+
 
 def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("input", metavar="STUDY_OR_FILE", help="a manifest CSV or one recording")
     p.add_argument("--out", required=True, help="stride table (CSV)")
     p.add_argument("--summary", help="per-leg, per-trial summary table (CSV)")
     p.add_argument("--plots", help="folder for trajectory and jerkage figures")
-    p.add_argument("--calibration", help="calibration file to apply (gaitcal calibrate)")
-    p.add_argument(
-        "--allow-other-devices",
-        action="store_true",
-        help="apply the calibration's per-side values to devices it does not know",
-    )
+    _options.add_calibration(p)
     p.add_argument(
         "--side",
         choices=["left", "right"],
@@ -33,34 +30,11 @@ def configure(p: argparse.ArgumentParser) -> None:
         choices=["canonical", "ngimu", "ximu", "gaitmap"],
         help="format of a single recording (detected when absent)",
     )
-    p.add_argument(
-        "--fs", type=float, help="sampling rate in Hz (overrides time stamps and nominal)"
-    )
-    p.add_argument(
-        "--threshold",
-        type=float,
-        metavar="M_S2",
-        help="stationary threshold in m/s^2 (default 0.05 g = 0.49)",
-    )
+    _options.add_rate_and_threshold(p)
     p.add_argument("--ahrs", choices=["mahony", "vqf"], default="mahony")
-    p.add_argument(
-        "--zupt",
-        choices=["plain", "pivot"],
-        default="plain",
-        help="stance velocity: zero, or pivoting about the ankle (shank mounting)",
-    )
-    p.add_argument(
-        "--edge",
-        choices=["rest", "matlab", "scipy"],
-        default="rest",
-        help="edge handling of the stance filters (see pipeline.stance)",
-    )
-    p.add_argument(
-        "--contacts",
-        choices=["jerkage", "acc"],
-        default="jerkage",
-        help="feature for initial contacts (the seed's jerkage, or raw |a|)",
-    )
+    _options.add_zupt(p)
+    _options.add_edge(p)
+    _options.add_contacts(p)
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
 
 
