@@ -110,7 +110,9 @@ def test_small_samples_give_nan_not_errors():
 @settings(max_examples=40, deadline=None)
 @given(
     st.lists(st.tuples(st.floats(0.3, 2.0), st.floats(-0.2, 0.2)), min_size=3, max_size=30),
-    st.floats(-0.5, 0.5),
+    # shifted reference lengths stay stride lengths (>= 0.05 m): at 0 the percentage
+    # error is undefined, which is not what this test is about
+    st.floats(-0.25, 0.5),
 )
 def test_shifting_both_keeps_mm_discrepancies(pairs, shift):
     ref = np.array([p[0] for p in pairs])
