@@ -27,6 +27,12 @@ current values, the parameters are fitted, the structure is rebuilt at the resul
 runtime, and so on until the contacts no longer change (at most ``max_rounds``). The
 reported stride lengths are the twin's at the hard limit on the final structure, which
 the runtime reproduces (checked, and recorded as ``parity_max_mm``).
+
+Each round anneals the stance temperature over :data:`calib.fit.DEFAULT_TEMPERATURES`.
+When that ends with a threshold at its bound (the spurious basin of tiny thresholds that a
+soft start can fall into), the fit is run once more over
+:data:`calib.fit.FALLBACK_TEMPERATURES`, which starts harder; its result is kept if no
+value ends at a bound (a note says so), else the first error stands.
 """
 
 from __future__ import annotations
@@ -46,7 +52,16 @@ from pipeline.types import LegRecording, Study, Trial
 
 from ._jax import jnp
 from .batch import Batch, LegKey, batch_outputs, build_batch, round_up
-from .fit import FitProblem, FitResult, Param, logit_bounded, solve, with_init
+from .fit import (
+    DEFAULT_TEMPERATURES,
+    FALLBACK_TEMPERATURES,
+    FitProblem,
+    FitResult,
+    Param,
+    logit_bounded,
+    solve,
+    with_init,
+)
 from .objectives import OBJECTIVES, Targets, empty_targets
 
 __all__ = [
@@ -60,6 +75,10 @@ __all__ = [
 ]
 
 HARD_T = 1e-6
+
+
+class _AtBound(FitError):
+    """A fitted value within 1 % of its range's edge."""
 
 
 def parse_objectives(items: list[str]) -> dict[str, float]:
@@ -487,6 +506,25 @@ def initial_problem(
 def calibrate(study: Study | tuple[Trial, ...], spec: CalibrationSpec) -> Calibrated:
     """Fit the study; see the module docstring."""
     trials = study.trials if isinstance(study, Study) else tuple(study)
+    if spec.temperatures is not None:
+        return _calibrate(trials, spec, spec.temperatures)
+    try:
+        return _calibrate(trials, spec, DEFAULT_TEMPERATURES)
+    except _AtBound as first:
+        try:
+            cal = _calibrate(trials, spec, FALLBACK_TEMPERATURES)
+        except FitError:
+            raise first from None
+        soft = ", ".join(f"{t:g}" for t in DEFAULT_TEMPERATURES)
+        hard = ", ".join(f"{t:g}" for t in FALLBACK_TEMPERATURES)
+        note = (
+            f"annealed over {soft} m/s^2 the fit ended at a bound ({first}); refitted over"
+            f" {hard} m/s^2, which ended within the bounds"
+        )
+        return replace(cal, notes=(*cal.notes, note))
+
+
+def _calibrate(trials: tuple[Trial, ...], spec: CalibrationSpec, temps) -> Calibrated:
     su = initial_problem(trials, spec)
     legs, params, index, notes, values = su.legs, su.params, su.index, su.notes, su.values
     n_buffer, n_contacts, rate_index, batch, problem = (
@@ -497,7 +535,6 @@ def calibrate(study: Study | tuple[Trial, ...], spec: CalibrationSpec) -> Calibr
         su.problem,
     )
     before = _hard_lengths(batch, values, index, spec.length)
-    temps = spec.temperatures or (0.05, 0.02, 0.005)
     result = None
     rounds = 0
     contacts_prev = np.asarray(batch.data.contacts)
@@ -623,7 +660,7 @@ def _check_bounds(result: FitResult, params) -> None:
             continue
         lo, hi = p.bounds
         if min(v - lo, hi - v) < 0.01 * (hi - lo):
-            raise FitError(
+            raise _AtBound(
                 f"{p.kind} of {p.owner} ({p.side}) ran to its bound ({v:.6g}, range {lo:.6g} to "
                 f"{hi:.6g}): the data cannot support a physical value; check the recordings "
                 "and the objectives"

@@ -34,6 +34,7 @@ __all__ = [
     "solve",
     "residual_vector",
     "DEFAULT_TEMPERATURES",
+    "FALLBACK_TEMPERATURES",
     "SOLVER_NAME",
 ]
 
@@ -42,6 +43,11 @@ __all__ = [
 #: below the threshold already has weight 0.9997; softer starts (0.2: weight 0.88) leak
 #: velocity through every stance and open a spurious basin at tiny thresholds.
 DEFAULT_TEMPERATURES = (0.05, 0.02, 0.005)
+#: The annealing that :func:`calib.calibrate.calibrate` falls back on, once, when the
+#: default ends with a value at its bound: it starts harder, so the starts compete nearer
+#: the hard limit. Of 200 simulated cohort subjects, 7 ended at a bound with the default
+#: and none of them with this one.
+FALLBACK_TEMPERATURES = (0.02, 0.005)
 
 #: Range of each kind of value, as (low, high); rates relative to the nominal rate.
 BOUNDS = {"threshold": (0.05, 5.0), "fs": (0.97, 1.03), "scale": (0.8, 1.25)}

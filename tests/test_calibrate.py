@@ -173,3 +173,43 @@ def test_padding_to_larger_slots_leaves_the_residuals_unchanged(sim):
         live0, live1 = r0[r0 != 0], r1[r1 != 0]
         assert live0.size == live1.size > 10
         np.testing.assert_allclose(live1, live0, rtol=0, atol=1e-12)
+
+
+def test_a_fit_that_ends_at_a_bound_is_refitted_from_a_harder_start(sim, monkeypatch):
+    """When the default annealing ends with a value at its bound, calibrate refits once
+    over the fallback temperatures and says so; if that fails too, the first error
+    stands; a spec that names its temperatures gets no fallback."""
+    import calib.calibrate as C
+    from calib.fit import DEFAULT_TEMPERATURES, FALLBACK_TEMPERATURES
+
+    real = C._calibrate
+    calls = []
+
+    def at_bound_by_default(trials, spec, temps):
+        calls.append(tuple(temps))
+        if tuple(temps) == DEFAULT_TEMPERATURES:
+            raise C._AtBound("threshold of S (left) ran to its bound")
+        return real(trials, spec, temps)
+
+    monkeypatch.setattr(C, "_calibrate", at_bound_by_default)
+    spec = CalibrationSpec({"mocap": 1.0})
+    cal = calibrate(sim[1], spec)
+    assert calls == [DEFAULT_TEMPERATURES, FALLBACK_TEMPERATURES]
+    assert cal.result.temperature == FALLBACK_TEMPERATURES[-1]
+    assert "refitted over 0.02, 0.005 m/s^2" in cal.notes[-1]
+    assert "threshold of S (left) ran to its bound" in cal.notes[-1]
+    assert cal.parity_max_mm < 5.0
+
+    def always(trials, spec, temps):
+        calls.append(tuple(temps))
+        raise C._AtBound(f"ran to its bound at {temps[0]}")
+
+    monkeypatch.setattr(C, "_calibrate", always)
+    calls.clear()
+    with pytest.raises(FitError, match="at 0.05"):
+        calibrate(sim[1], spec)
+    assert calls == [DEFAULT_TEMPERATURES, FALLBACK_TEMPERATURES]
+    calls.clear()
+    with pytest.raises(FitError, match="at 0.1"):
+        calibrate(sim[1], CalibrationSpec({"mocap": 1.0}, temperatures=(0.1, 0.005)))
+    assert calls == [(0.1, 0.005)]
