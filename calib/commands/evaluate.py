@@ -68,6 +68,7 @@ def run(args) -> int:
     import pandas as pd
 
     from pipeline.agreement.evaluate import evaluate_study, write_evaluation
+    from pipeline.agreement.stats import AGREEMENT_COLUMNS
     from pipeline.calibration import read_calibration
     from pipeline.errors import InputError
     from pipeline.io import read_manifest
@@ -110,20 +111,8 @@ def run(args) -> int:
     write_evaluation(ev, out, force=args.force, figures=args.figures)
     for subject, trial, side, note in ev.notes:
         print(f"note: {subject}/{trial}{' ' + side if side else ''}: {note}", file=sys.stderr)
-    cols = [
-        "side",
-        "group",
-        "n",
-        "r",
-        "eps_mean_mm",
-        "eps_mean_pct",
-        "eps_sd_mm",
-        "eps_sd_pct",
-        "mae_mm",
-        "loa_low_mm",
-        "loa_high_mm",
-        "icc",
-    ]
+    # the console table: the agreement columns up to the ICC, without the percentage MAE
+    cols = [c for c in AGREEMENT_COLUMNS[: AGREEMENT_COLUMNS.index("icc") + 1] if c != "mae_pct"]
     with pd.option_context("display.width", 160, "display.max_rows", 100):
         print(ev.agreement[cols].to_string(index=False, float_format=lambda v: f"{v:.3f}"))
     print(

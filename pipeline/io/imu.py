@@ -155,33 +155,24 @@ def read_imu(
     raw = None
     if fmt in (None, "canonical") and sensor is None and p.is_file():
         raw = parse_canonical_bytes(p, p.read_bytes())  # fast path, see its docstring
-    if raw is not None:
-        raw.notes.insert(0, "format: canonical")
-        return finish(
-            raw,
-            side=side,
-            fs_nominal_hz=fs_nominal_hz,
-            subject=subject,
-            trial=trial,
-            device=device,
-            acc_unit=acc_unit,
-            gyr_unit=gyr_unit,
-        )
-    text = read_text(p)
-    if fmt is None:
-        fmt = detect_format(p, text=text)
-    if sensor is not None and fmt != "gaitmap":
-        raise InputError(
-            f"'{p}': sensor={sensor!r} (--sensor) applies to gaitmap files only, this one is {fmt}"
-        )
-    if fmt == "canonical":
-        raw = parse_canonical(p, text)
-    elif fmt == "ngimu":
-        raw = parse_ngimu(p, text)
-    elif fmt == "ximu":
-        raw = parse_ximu(p, text)
-    else:
-        raw = parse_gaitmap(p, text, sensor=sensor, side=side)
+        if raw is not None:
+            fmt = "canonical"
+    if raw is None:
+        text = read_text(p)
+        if fmt is None:
+            fmt = detect_format(p, text=text)
+        if sensor is not None and fmt != "gaitmap":
+            raise InputError(
+                f"'{p}': sensor={sensor!r} (--sensor) applies to gaitmap files only, this one is {fmt}"
+            )
+        if fmt == "canonical":
+            raw = parse_canonical(p, text)
+        elif fmt == "ngimu":
+            raw = parse_ngimu(p, text)
+        elif fmt == "ximu":
+            raw = parse_ximu(p, text)
+        else:
+            raw = parse_gaitmap(p, text, sensor=sensor, side=side)
     raw.notes.insert(0, f"format: {fmt}")
     return finish(
         raw,
