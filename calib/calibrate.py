@@ -16,6 +16,13 @@ distance     yes         no                    yes
 timestamps   no          yes (prior)           no
 ============ =========== ===================== ===================================
 
+With the mocap objective and the pivot-aware stance update (shank), the pivot radius (how
+high the bracelets sit above the ankles) is fitted per wearer too, relative to one anchor
+wearer among those who share devices: a radius that is off biases stride lengths by the
+wearer's stance rotation (1 cm: +0.4 % for a simulated healthy gait, +0.8 % for a
+hemiparetic one), which one scale per device cannot absorb for both. Where no device was
+worn by two wearers it is not fitted (``fit_pivot_radius=False`` turns it off).
+
 A value no chosen objective can determine stays at its start (nominal rate, or the rate
 from the time stamps; scale 1; the seed's threshold) and is written with ``se: null``
 and the reason. When scales are fitted but no objective fixes absolute scale (endpoint
@@ -114,6 +121,7 @@ class CalibrationSpec:
     base: LegParams = field(default_factory=LegParams)
     max_rounds: int = 3
     temperatures: tuple[float, ...] | None = None
+    fit_pivot_radius: bool = True
 
 
 @dataclass(frozen=True)
@@ -242,6 +250,10 @@ def _make_params(legs: list[LegInput], spec: CalibrationSpec):
                     else f"not determined by {', '.join(sorted(obj))}: kept at the start",
                 )
             )
+    radius = _radius_params(legs, spec, obj, notes)
+    for subject, param in radius.items():
+        pidx[("radius", subject)] = len(params)
+        params.append(param)
     index = np.array(
         [
             [
@@ -255,18 +267,72 @@ def _make_params(legs: list[LegInput], spec: CalibrationSpec):
                 pidx[("fs", leg.recording.device)],
                 pidx[("scale", leg.recording.device)],
             ]
+            + ([pidx[("radius", leg.trial.subject)]] if radius else [])
             for leg in legs
         ]
     )
     return params, index, notes
 
 
+def _radius_params(legs: list[LegInput], spec: CalibrationSpec, obj: set, notes: list):
+    """The pivot radius per wearer (where the bracelets sit on the shanks), or none.
+
+    A wearer's radius and its devices' scales move stride lengths almost alike (the
+    radius only the part walked in stance), so they are told apart only across wearers
+    who share devices: in every group of wearers linked by shared devices, the first
+    wearer keeps the settings' radius (the anchor; the devices' scales absorb the
+    group's common geometry) and the others' radii are fitted relative to it. Fitted
+    with the mocap objective and the pivot-aware update only.
+    """
+    if not (spec.fit_pivot_radius and spec.base.zupt == "pivot" and "mocap" in obj):
+        return {}
+    parent: dict[tuple, tuple] = {}
+
+    def find(x):
+        while parent.setdefault(x, x) != x:
+            x = parent[x]
+        return x
+
+    for leg in legs:
+        parent[find(("w", leg.trial.subject))] = find(("d", leg.recording.device))
+    order = list(dict.fromkeys(leg.trial.subject for leg in legs))
+    anchors: dict[tuple, str] = {}
+    for subject in order:
+        anchors.setdefault(find(("w", subject)), subject)
+    if all(anchors[find(("w", s))] == s for s in order):
+        notes.append(
+            "pivot radius not fitted: no device was worn by two wearers, so a wearer's "
+            f"radius cannot be told from its devices' scales (kept at "
+            f"{spec.base.pivot_radius_m:g} m)"
+        )
+        return {}
+    r0 = spec.base.pivot_radius_m
+    out = {}
+    for subject in order:
+        anchor = anchors[find(("w", subject))]
+        out[subject] = Param(
+            "pivot_radius",
+            subject,
+            "both",
+            r0,
+            free=subject != anchor,
+            reason=None
+            if subject != anchor
+            else (
+                f"anchored: reference wearer (kept at {r0:g} m); the radii of the wearers "
+                "sharing its devices are relative to it"
+            ),
+        )
+    return out
+
+
 def _leg_params(spec: CalibrationSpec, theta) -> LegParams:
-    return spec.base.replace(
+    p = spec.base.replace(
         stationary_threshold_m_s2=float(theta[0]),
         fs_effective_hz=float(theta[1]),
         scale=float(theta[2]),
     )
+    return p.replace(pivot_radius_m=float(theta[3])) if len(theta) > 3 else p
 
 
 def _targets(
@@ -685,9 +751,10 @@ def to_calibration(cal: Calibrated, data_description: dict) -> Calibration:
             key = "fs_effective_hz" if p.kind == "fs" else "scale"
             devices.setdefault(p.owner, {"side": p.side})[key] = fitted[i]
         else:
+            key = "pivot_radius_m" if p.kind == "pivot_radius" else "stationary_threshold_m_s2"
             sides = ("left", "right") if p.side == "both" else (p.side,)
             for s in sides:
-                wearers.setdefault(p.owner, {})[s] = {"stationary_threshold_m_s2": fitted[i]}
+                wearers.setdefault(p.owner, {}).setdefault(s, {})[key] = fitted[i]
     defaults = {}
     for side in ("left", "right"):
         vals = [

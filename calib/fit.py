@@ -50,7 +50,12 @@ DEFAULT_TEMPERATURES = (0.05, 0.02, 0.005)
 FALLBACK_TEMPERATURES = (0.02, 0.005)
 
 #: Range of each kind of value, as (low, high); rates relative to the nominal rate.
-BOUNDS = {"threshold": (0.05, 5.0), "fs": (0.97, 1.03), "scale": (0.8, 1.25)}
+BOUNDS = {
+    "threshold": (0.05, 5.0),
+    "fs": (0.97, 1.03),
+    "scale": (0.8, 1.25),
+    "pivot_radius": (0.1, 0.5),
+}
 SOLVER_NAME = "optimistix.LevenbergMarquardt (rtol 1e-6, atol 1e-8)"
 
 
@@ -66,8 +71,8 @@ FALLBACK_NAME = "optimistix.Dogleg (trust region) after a Levenberg-Marquardt fa
 class Param:
     """One fitted (or fixed) value."""
 
-    kind: str  # "threshold" | "fs" | "scale"
-    owner: str  # device id (fs, scale) or subject (threshold)
+    kind: str  # "threshold" | "fs" | "scale" | "pivot_radius"
+    owner: str  # device id (fs, scale) or subject (threshold, pivot_radius)
     side: str  # side worn (devices) or leg ("left", "right", "both") for thresholds
     init: float
     free: bool = True
@@ -87,6 +92,7 @@ class Param:
             "threshold": "stationary_threshold_m_s2",
             "fs": "fs_effective_hz",
             "scale": "scale",
+            "pivot_radius": "pivot_radius_m",
         }[self.kind]
         return f"{self.owner}:{self.side}:{unit}"
 
@@ -94,7 +100,7 @@ class Param:
 @dataclass(frozen=True)
 class FitProblem:
     params: tuple[Param, ...]
-    index: np.ndarray  # (L, 3) into params: threshold, fs, scale of each leg
+    index: np.ndarray  # (L, 4) into params: threshold, fs, scale, pivot radius of each leg
     batch: Batch
     targets: Targets
     weights: dict[str, float]

@@ -10,7 +10,7 @@ from .calibrate import Calibrated
 
 __all__ = ["fit_table", "print_fit", "agreement_before_after"]
 
-_UNIT = {"threshold": "m/s^2", "fs": "Hz", "scale": ""}
+_UNIT = {"threshold": "m/s^2", "fs": "Hz", "scale": "", "pivot_radius": "m"}
 
 
 def fit_table(cal: Calibrated) -> pd.DataFrame:

@@ -6,8 +6,9 @@ kept apart because they belong to different things:
 
 - per **device** (an IMU id): ``fs_effective_hz`` and ``scale`` (they follow the
   bracelet to its next wearer), with the ``side`` it was worn on when fitted;
-- per **wearer leg** (subject, then ``left``/``right``): ``stationary_threshold_m_s2``;
-  plus per-side ``defaults`` for wearers the file does not know.
+- per **wearer leg** (subject, then ``left``/``right``): ``stationary_threshold_m_s2``,
+  and ``pivot_radius_m`` where the fit determined it (shank, pivot-aware update); plus
+  per-side ``defaults`` for wearers the file does not know.
 
 Each value is ``{"value": v, "se": s}``, or ``{"value": v, "se": null, "reason": ...}``
 when the data could not determine it (for example absolute scale from an equal-endpoint
@@ -45,6 +46,7 @@ PHYSICAL_RANGES = {
     "fs_effective_hz": (1.0, 100_000.0, "Hz"),
     "scale": (0.5, 2.0, ""),
     "stationary_threshold_m_s2": (1e-3, 20.0, "m/s^2"),
+    "pivot_radius_m": (0.01, 1.0, "m"),
 }
 DEVICE_KEYS = ("fs_effective_hz", "scale")
 #: Runtime settings recorded in ``provenance.settings`` and applied with the file.
@@ -65,7 +67,9 @@ SETTING_KEYS = (
     "ic_rel_height",
     "ic_search_s",
 )
-LEG_KEYS = ("stationary_threshold_m_s2",)
+#: Wearer-leg values: a fitted pivot radius (where the bracelet sits on that wearer's
+#: shank) overrides the one in ``provenance.settings``.
+LEG_KEYS = ("stationary_threshold_m_s2", "pivot_radius_m")
 
 
 @dataclass(frozen=True)

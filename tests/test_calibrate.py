@@ -7,6 +7,7 @@ device errors on) is fitted once per objective and shared by the tests.
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -213,3 +214,92 @@ def test_a_fit_that_ends_at_a_bound_is_refitted_from_a_harder_start(sim, monkeyp
     with pytest.raises(FitError, match="at 0.1"):
         calibrate(sim[1], CalibrationSpec({"mocap": 1.0}, temperatures=(0.1, 0.005)))
     assert calls == [(0.1, 0.005)]
+
+
+def test_pivot_radius_is_fitted_only_across_wearers_who_share_devices(sim):
+    """Which wearers get a fitted pivot radius (no fit, only the parameter set-up): the
+    first wearer of a group linked by shared devices is the anchor."""
+    from calib.calibrate import _legs, _radius_params
+
+    s, one = sim
+    both = s.study  # two wearers, one device pair
+    pivot = LegParams(zupt="pivot")
+    notes: list[str] = []
+    r = _radius_params(
+        _legs(both.trials), CalibrationSpec({"mocap": 1.0}, base=pivot), {"mocap"}, notes
+    )
+    first, second = both.subjects[0], both.subjects[1]
+    assert set(r) == {first, second} and not notes
+    assert not r[first].free and "anchored" in r[first].reason
+    assert r[second].free and r[second].init == pivot.pivot_radius_m
+    # one wearer: its radius cannot be told from its devices' scales
+    notes = []
+    assert (
+        _radius_params(
+            _legs(one.trials), CalibrationSpec({"mocap": 1.0}, base=pivot), {"mocap"}, notes
+        )
+        == {}
+    )
+    assert "not fitted" in notes[0]
+
+    # two wearers, each with their own devices: two groups, two anchors, nothing to fit
+    def own(t):
+        legs = {
+            side: replace(getattr(t, side), device=f"{getattr(t, side).device}-{t.subject}")
+            for side in ("left", "right")
+        }
+        return replace(t, **legs)
+
+    notes = []
+    spec = CalibrationSpec({"mocap": 1.0}, base=pivot)
+    assert _radius_params(_legs(tuple(map(own, both.trials))), spec, {"mocap"}, notes) == {}
+    assert "no device was worn by two wearers" in notes[0]
+    for spec, obj in (
+        (CalibrationSpec({"mocap": 1.0}), {"mocap"}),  # plain update
+        (CalibrationSpec({"distance": 1.0}, base=pivot), {"distance"}),
+        (CalibrationSpec({"mocap": 1.0}, base=pivot, fit_pivot_radius=False), {"mocap"}),
+    ):
+        assert _radius_params(_legs(both.trials), spec, obj, []) == {}
+
+
+def test_shank_fit_with_a_pivot_radius_centres_every_wearer_leg(tmp_path):
+    """Two wearers sharing a shank-mounted pair (pivot-aware update): the second wearer's
+    radius is fitted, which leaves every wearer leg's mean stride error on the fitted
+    trials within 0.25 % (with the radius held at its setting the same fit leaves up to
+    0.43 %, measured); the file carries the radius and the runtime reproduces the fit."""
+    from calib.fit import residual_vector
+    from pipeline.calibration import read_calibration, write_calibration
+    from pipeline.sim import simulate_study
+
+    s = simulate_study("paper", seed=3, mount="shank", n_trials=1)
+    pivot = LegParams(zupt="pivot")
+    cal = calibrate(s.study, CalibrationSpec({"mocap": 1.0}, base=pivot))
+    radii = {p.owner: i for i, p in enumerate(cal.params) if p.kind == "pivot_radius"}
+    first, second = s.study.subjects[0], s.study.subjects[1]
+    assert set(radii) == {first, second}
+    assert cal.result.values[radii[first]] == pivot.pivot_radius_m
+    assert np.isfinite(cal.result.se[radii[second]])
+    problem = cal.result.problem
+    t = problem.targets
+    r = residual_vector(problem, np.zeros(int(problem.free.sum())), 1e-6)
+    n_legs, n_slots = t.ref_mask.shape
+    err_m = r[: n_legs * n_slots].reshape(n_legs, n_slots) * 0.010  # the mocap scale, 10 mm
+    for i, leg in enumerate(cal.legs):
+        m = np.asarray(t.ref_mask[i])
+        pct = 100 * np.mean(err_m[i][m] / np.asarray(t.ref_length_m[i])[m])
+        assert abs(pct) < 0.25, (leg.trial.subject, leg.recording.side, pct)
+    path = tmp_path / "cal.json"
+    write_calibration(to_calibration(cal, {"test": True}), path)
+    back = read_calibration(path)
+    assert cal.parity_max_mm < 1e-3
+    for leg, lengths in zip(cal.legs, cal.lengths_m, strict=True):
+        p, _ = back.leg_params(
+            subject=leg.trial.subject,
+            side=leg.recording.side,
+            device=leg.recording.device,
+            base=pivot,
+        )
+        assert p.pivot_radius_m == cal.result.values[radii[leg.trial.subject]]
+        res = process_leg(leg.recording.acc_m_s2, leg.recording.gyr_rad_s, p.fs_effective_hz, p)
+        d = np.abs(res.strides.length_horizontal_m - lengths)
+        assert np.median(d) < 1e-3 and d.max() < 5e-3

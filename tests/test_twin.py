@@ -157,7 +157,7 @@ def test_no_recompile_for_new_values(real_batch):
 FS = 256.0
 
 
-def _walk(n_strides=4, rest_s=1.5, still=True, seed=0):
+def _walk(n_strides=4, rest_s=1.5, still=True, seed=0, stance_rate=0.0):
     rng = np.random.default_rng(seed)
     rest = int(rest_s * FS)
     st, sw = int(0.4 * FS), int(0.6 * FS)
@@ -172,7 +172,9 @@ def _walk(n_strides=4, rest_s=1.5, still=True, seed=0):
         g = np.zeros((sw, 3))
         g[:, 1] = 2.0 * np.sin(2 * np.pi * t / (sw / FS))
         acc += [a, np.tile([0, 0, GRAVITY_M_S2], (st, 1))]
-        gyr += [g, np.zeros((st, 3))]
+        g_st = np.zeros((st, 3))  # the shank rolling over the ankle in stance
+        g_st[:, 1] = stance_rate * np.sin(np.pi * np.arange(st) / st)
+        gyr += [g, g_st]
     acc.append(np.tile([0, 0, GRAVITY_M_S2], (rest, 1)))
     gyr.append(np.zeros((rest, 3)))
     acc, gyr = np.vstack(acc), np.vstack(gyr)
@@ -230,6 +232,48 @@ def test_gradients_match_finite_differences(small_batch, temperature):
         scale = np.abs(fd).max()
         assert scale > 0
         assert np.abs(J[:, k] - fd).max() < 1e-4 * scale, (k, temperature)
+
+
+def test_pivot_radius_column_matches_finite_differences():
+    """With the pivot-aware update and a fourth value per leg (the radius), the Jacobian's
+    four columns against central differences; the radius column is nonzero, and equal
+    for any step (the outputs are affine in the radius where the norm is)."""
+    params = LegParams(zupt="pivot")
+    legs = [
+        (LegKey("walk", "1", "left", ""), _walk(stance_rate=1.5), FS, params),
+        (LegKey("walk", "2", "left", ""), _walk(n_strides=3, seed=1, stance_rate=1.5), FS, params),
+    ]
+    b = build_batch(legs, n_buffer=SMALL_BUFFER, n_contacts=8)
+    x = jnp.asarray([0.49, FS, 1.02, 0.31])
+    index = jnp.asarray(np.tile(np.arange(4), (2, 1)))
+    value, jac = batch_jacobian(b.data, x, index, 0.05, b.settings)
+    J = np.concatenate(
+        [
+            np.asarray(jac.length_m).reshape(-1, 4),
+            np.asarray(jac.final_position_m).reshape(-1, 4),
+            np.asarray(jac.start_to_end_horizontal_m).reshape(-1, 4),
+        ]
+    )
+    assert (
+        np.abs(_flat(value) - _flat(batch_outputs(b.data, x, index, 0.05, b.settings))).max()
+        < 1e-12
+    )
+    for k, h in enumerate((1e-5, 1e-3, 1e-6, 1e-4)):
+        e = np.zeros(4)
+        e[k] = h
+        up = _flat(batch_outputs(b.data, x + e, index, 0.05, b.settings))
+        dn = _flat(batch_outputs(b.data, x - e, index, 0.05, b.settings))
+        fd = (up - dn) / (2 * h)
+        scale = np.abs(fd).max()
+        assert scale > 0, k
+        assert np.abs(J[:, k] - fd).max() < 1e-4 * scale, k
+    # the radius enters: 1 cm moves the stride lengths by millimetres
+    assert np.abs(np.asarray(jac.length_m)[..., 3]).max() * 0.01 > 1e-3
+    # radius given as the built one: the same outputs as the three-value form
+    x3 = jnp.asarray([0.49, FS, 1.02])
+    same = batch_outputs(b.data, x.at[3].set(params.pivot_radius_m), index, 0.05, b.settings)
+    three = batch_outputs(b.data, x3, index[:, :3], 0.05, b.settings)
+    assert np.abs(_flat(same) - _flat(three)).max() < 1e-12
 
 
 def test_threshold_gradient_is_nonzero_at_operating_temperature(small_batch):

@@ -23,6 +23,14 @@ def configure(p: argparse.ArgumentParser) -> None:
         help="one stance threshold for both legs of a wearer",
     )
     p.add_argument(
+        "--fixed-pivot-radius",
+        action="store_true",
+        help="keep the pivot-aware update's radius (how high the bracelets sit above the "
+        "ankles) at its setting for every wearer; by default, with --objective mocap and "
+        "--zupt pivot, it is fitted per wearer relative to the first wearer of the devices "
+        "they share",
+    )
+    p.add_argument(
         "--anchor",
         metavar="DEVICE|left|right",
         help="device whose scale stays 1 when no objective fixes absolute scale",
@@ -94,6 +102,7 @@ def run(args) -> int:
     spec = CalibrationSpec(
         objectives,
         shared_threshold=args.shared_threshold,
+        fit_pivot_radius=not args.fixed_pivot_radius,
         anchor=args.anchor,
         length=args.length,
         base=LegParams(zupt=args.zupt, filter_edge=args.edge),
