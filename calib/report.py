@@ -46,7 +46,7 @@ def print_fit(cal: Calibrated) -> None:
     for _, r in t.iterrows():
         se = f" +- {r.se:.3g}" if np.isfinite(r.se) else ""
         note = f"   ({r.note})" if r.note else ""
-        print(f"  {r.value:9s} {r.owner:>10s} {r.side:5s} {r.fitted:12.6g}{se} {r.unit}{note}")
+        print(f"  {r.value:12s} {r.owner:>10s} {r.side:5s} {r.fitted:12.6g}{se} {r.unit}{note}")
     for n in cal.notes:
         print(f"  note: {n}")
     print(
