@@ -224,6 +224,14 @@ def test_calibration_for_other_devices(tmp_path, capsys):
     )
     t = pd.read_csv(tmp_path / "t.csv")
     assert t.stationary_threshold_m_s2.iloc[0] == 0.6
+    # a single recording named as the device the file knows gets that device's values
+    args = ["process", str(path), "--calibration", str(cal_path), "--device", "BR07-L"]
+    assert (
+        main([*args, "--out", str(tmp_path / "d.csv"), "--summary", str(tmp_path / "dt.csv")]) == 0
+    )
+    t = pd.read_csv(tmp_path / "dt.csv")
+    assert t.fs_used_hz.iloc[0] == 257.0 and t.fs_source.iloc[0] == "calibration"
+    assert t.scale.iloc[0] == 1.02
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"schema": "other/2"}))
     assert (

@@ -25,6 +25,11 @@ def configure(p: argparse.ArgumentParser) -> None:
         help="side of a single recording (default left)",
     )
     p.add_argument(
+        "--device",
+        help="device id of a single recording, for --calibration (default: its file stem, "
+        "as gaitcal calibrate names it)",
+    )
+    p.add_argument(
         "--format",
         dest="fmt",
         choices=["canonical", "ngimu", "ximu", "gaitmap"],
@@ -59,7 +64,7 @@ def load_input(args) -> tuple:
         raise InputError(f"'{path}': no such file")
     if is_manifest(path):
         return read_manifest(path)
-    rec = read_imu(path, fmt=args.fmt, side=args.side)
+    rec = read_imu(path, fmt=args.fmt, side=args.side, device=args.device or path.stem)
     return Study((Trial(subject=rec.subject, trial=rec.trial or "1", **{rec.side: rec}),))
 
 
