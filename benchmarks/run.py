@@ -247,7 +247,7 @@ class _Reached(Exception):
     """Raised inside a derivative-free search's objective once the target cost is reached."""
 
 
-def _fit_problem():
+def _fit_problem(seed: int = 0):
     """The mocap objective on 2 trials per subject of a foot-mounted paper pair (2
     subjects x 2 trials x 2 legs = 8 legs; 8 free parameters: the two devices' rates and
     scales, a threshold per subject and leg), built as :func:`calib.calibrate.calibrate`
@@ -258,7 +258,7 @@ def _fit_problem():
     from pipeline.process import process_leg
     from pipeline.sim import simulate_study
 
-    sim = simulate_study("paper", seed=0, mount="foot", n_trials=2)
+    sim = simulate_study("paper", seed=seed, mount="foot", n_trials=2)
     spec = CalibrationSpec({"mocap": 1.0}, base=LegParams())
     first = sim.study.trials[0].leg("left")
     calls = []
@@ -777,6 +777,65 @@ def bench_fit():
         f"residual alone in {compile_nm:.1f} s; the runtime's first call costs "
         f"{runtime_first_s:.2f} s (numba's on-disk cache)"
     )
+    _fit_spread(
+        g1=rows[("LM, one run at final T from start", "twin")]["per"].get(1.01),
+        nm=rows[(nm_name, "twin")]["per"].get(1.01),
+        step=step,
+        budget=budget_nm,
+    )
+
+
+def _fit_spread(g1, nm, step, budget, seeds=(1, 2, 3, 4)):
+    """The two figures of the ratio (one LM run at the final temperature from the start,
+    Nelder-Mead on the twin with the same simplex) on the same set-up simulated with other
+    seeds, so that the seed-0 ratio can be read against its spread."""
+    import equinox as eqx
+
+    from calib import fit as F
+    from calib._jax import jnp
+
+    T = F.DEFAULT_TEMPERATURES[-1]
+    out = [(0, g1[1] if g1 else None, nm[1] if nm else None)]
+    for seed in seeds:
+        problem = _fit_problem(seed)[0]
+        n_free = int(problem.free.sum())
+        target = 1.01 * F.solve(problem).cost_after
+
+        def lm1(problem=problem, n_free=n_free):
+            F._least_squares(jnp.zeros(n_free), F._args(problem, T), 40)
+
+        _, events, t0 = _counted(lm1)
+        hit = _first_hit(events, t0, target, T)
+        args = F._args(problem, T)
+        jit_nm = eqx.filter_jit(lambda u, a: F._residual_fn(u, a))
+
+        def cost(u, args=args, jit_nm=jit_nm):
+            r = np.asarray(jit_nm(jnp.asarray(u), args))
+            return float(0.5 * r @ r)
+
+        hits, *_ = _search(cost, np.zeros(n_free), [target], "nm", budget, step=step)
+        out.append(
+            (
+                seed,
+                hit[0] + 3 * hit[1] if hit else None,
+                hits[target][0] if target in hits else None,
+            )
+        )
+    print(
+        "\n  the same ratio on the set-up simulated with other seeds (forward-pass equivalents "
+        "to + 1 %: one LM run at final T from the start / Nelder-Mead on the twin):"
+    )
+    both = [(s, g, n) for s, g, n in out if g and n]
+    for seed, g, n in out:
+        ratio = f"{n / g:.1f} x" if g and n else "not reached"
+        print(f"  seed {seed}: LM {g}, Nelder-Mead {n}: {ratio}")
+    if both:
+        ratios = sorted(n / g for _, g, n in both)
+        tot = sum(n for *_, n in both) / sum(g for _, g, _ in both)
+        print(
+            f"  {len(both)} seeds: median {np.median(ratios):.1f} x, range {ratios[0]:.1f} to "
+            f"{ratios[-1]:.1f} x, totals {tot:.1f} x (goal 10 x)"
+        )
 
 
 # --- cohort: subjects per second, one and two workers; batching across subjects (issue 7)
