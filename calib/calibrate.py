@@ -31,9 +31,14 @@ on the left leg), keeps scale 1 and the file says so.
 
 The fit runs in rounds: the twin's structure (contacts, first rest) is fixed at the
 current values, the parameters are fitted, the structure is rebuilt at the result by the
-runtime, and so on until the contacts no longer change (at most ``max_rounds``). The
-reported stride lengths are the twin's at the hard limit on the final structure, which
-the runtime reproduces (checked, and recorded as ``parity_max_mm``).
+runtime, and so on until the contacts no longer change (at most ``max_rounds``). A fit
+whose last solve did not converge (:func:`calib.fit.convergence`: a Gauss-Newton step
+from its result would still take more than :data:`calib.fit.CONVERGED_GAIN` of the cost)
+is an error, and no file is written. (On the rebuilt structure the values are not
+exactly stationary: its first rest, which the twin holds fixed, moves by whole samples
+with the threshold; measured on a simulated pair, a Gauss-Newton step there would take
+0.2-0.7 % of the cost, and further rounds do not settle it.) The reported stride lengths are the twin's at the hard limit on the final
+structure, which the runtime reproduces (checked, and recorded as ``parity_max_mm``).
 
 Each round anneals the stance temperature over :data:`calib.fit.DEFAULT_TEMPERATURES`.
 When that ends with a threshold at its bound (the spurious basin of tiny thresholds that a
@@ -687,6 +692,7 @@ def _calibrate(trials: tuple[Trial, ...], spec: CalibrationSpec, temps) -> Calib
         elif ref.size != lengths[i].size:
             parity = float("inf")
     _check_bounds(result, params)
+    result = _final_convergence(result)
     return Calibrated(
         result,
         tuple(legs),
@@ -698,6 +704,17 @@ def _calibrate(trials: tuple[Trial, ...], spec: CalibrationSpec, temps) -> Calib
         tuple(notes),
         spec,
     )
+
+
+def _final_convergence(result: FitResult) -> FitResult:
+    """A fit whose last solve did not converge (:func:`calib.fit.convergence`) is an
+    error: no file."""
+    if not result.converged:
+        raise FitError(
+            f"the fit {result.message}; no calibration written: check the recordings and the "
+            "objectives, or fit fewer values (--shared-threshold, --fixed-pivot-radius)"
+        )
+    return result
 
 
 def _cost(problem: FitProblem, temperature: float) -> float:
@@ -783,6 +800,7 @@ def to_calibration(cal: Calibrated, data_description: dict) -> Calibration:
             "cost_after": res.cost_after,
             "n_residuals": res.n_residuals,
             "converged": res.converged,
+            "gauss_newton_gain": res.gain,
             "steps": res.steps,
             "rounds": cal.rounds,
             "final_temperature_m_s2": res.temperature,

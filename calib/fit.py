@@ -36,6 +36,8 @@ __all__ = [
     "DEFAULT_TEMPERATURES",
     "FALLBACK_TEMPERATURES",
     "SOLVER_NAME",
+    "CONVERGED_GAIN",
+    "gauss_newton_gain",
 ]
 
 #: Stance temperatures (m/s^2) of the annealing, soft to hard; the last is the one at
@@ -48,6 +50,14 @@ DEFAULT_TEMPERATURES = (0.05, 0.02, 0.005)
 #: the hard limit. Of 200 simulated cohort subjects, 7 ended at a bound with the default
 #: and none of them with this one.
 FALLBACK_TEMPERATURES = (0.02, 0.005)
+
+#: A fit has converged when a Gauss-Newton step from its result, along the directions the
+#: data determine, would lower the cost by less than this fraction of it
+#: (:func:`gauss_newton_gain`). The solver's own test (rtol 1e-6 on the step) rarely
+#: stops it within its step limit, as it creeps along weakly determined thresholds whose
+#: cost no longer changes. Measured at the end of full fits of 6 simulated problems: 1e-15
+#: to 1.1e-6; of the same fits stopped after 3 or 8 steps per solve: 9.7e-4 to 2.1e-2.
+CONVERGED_GAIN = 1e-4
 
 #: Range of each kind of value, as (low, high); rates relative to the nominal rate.
 BOUNDS = {
@@ -131,6 +141,9 @@ class FitResult:
     message: str
     solver: str = SOLVER_NAME
     starts: tuple[float, ...] = ()
+    gain: float = float("nan")
+    """What a Gauss-Newton step from the result would still take off the cost, as a
+    fraction of it (:func:`gauss_newton_gain`)."""
 
 
 def _init_bounds(problem: FitProblem):
@@ -255,12 +268,15 @@ def solve(
         u = sol.value
         steps += int(sol.stats["num_steps"])
         ok_all &= ok
-    r = residual_vector(problem, u, temperatures[-1])
-    best = (float(0.5 * r @ r), u, ok_all, steps, name)
-    cost, u, converged, steps, solver_name = best
-    values, se, reasons = _uncertainty(problem, u, temperatures[-1])
-    n_res = int(np.count_nonzero(residual_vector(problem, u, temperatures[-1])))
-    msg = "converged" if converged else "the solver did not report convergence"
+    args = _args(problem, temperatures[-1])
+    r = np.asarray(_residual_jit(u, args))
+    J = np.asarray(_jacobian_jit(u, args))
+    cost = float(0.5 * r @ r)
+    gain = gauss_newton_gain(J, r)
+    converged, msg = convergence(ok_all, gain)
+    values, se, reasons = _uncertainty(problem, u, r, J)
+    n_res = int(np.count_nonzero(r))
+    solver_name = name
     return FitResult(
         problem,
         values,
@@ -275,15 +291,47 @@ def solve(
         msg,
         solver_name,
         tuple(starts),
+        gain,
     )
 
 
-def _uncertainty(problem: FitProblem, u, temperature: float):
+def convergence(solver_ok: bool, gain: float) -> tuple[bool, str]:
+    """Whether a fit converged, and the message that says why (see
+    :data:`CONVERGED_GAIN`)."""
+    if solver_ok:
+        return True, "converged"
+    if gain <= CONVERGED_GAIN:
+        return True, (
+            f"converged (a Gauss-Newton step would lower the cost by {gain:.1e} of it; the"
+            " solver stopped at its step limit)"
+        )
+    return False, (
+        f"did not converge: a Gauss-Newton step from the result would still lower the cost "
+        f"by {gain:.2%} (converged means under {CONVERGED_GAIN:.0e} of it)"
+    )
+
+
+def gauss_newton_gain(J: np.ndarray, r: np.ndarray) -> float:
+    """``0.5 |P r|^2 / 0.5 |r|^2``, with ``P`` the projection onto the span of the
+    Jacobian's columns that the data determine (singular values above 1e-6 of the largest,
+    columns normalised, as :func:`_uncertainty`): the fraction of the cost a full
+    Gauss-Newton step would remove if the residuals were linear. 0 at a stationary point;
+    the padding's zero residuals are left out."""
+    live = np.abs(r) > 0
+    r, J = r[live], J[live]
+    if r.size == 0 or J.size == 0:
+        return 0.0
+    col = np.linalg.norm(J, axis=0)
+    U, sv, _ = np.linalg.svd(J / np.where(col > 0, col, 1.0), full_matrices=False)
+    keep = sv > 1e-6 * sv.max() if sv.size and sv.max() > 0 else np.zeros(sv.size, bool)
+    proj = U[:, keep].T @ r
+    return float(proj @ proj / (r @ r))
+
+
+def _uncertainty(problem: FitProblem, u, r: np.ndarray, J: np.ndarray):
     """Standard errors ``s^2 (J^T J)^-1`` in ``u`` (relative), carried to the values; a
-    parameter whose direction the Jacobian cannot resolve is reported as undetermined."""
-    args = _args(problem, temperature)
-    r = np.asarray(_residual_jit(u, args))
-    J = np.asarray(_jacobian_jit(u, args))
+    parameter whose direction the Jacobian cannot resolve is reported as undetermined.
+    ``r`` and ``J`` are the residuals and their Jacobian at ``u``."""
     live = np.abs(r) > 0
     J = J[live]
     n, p = J.shape

@@ -303,3 +303,43 @@ def test_shank_fit_with_a_pivot_radius_centres_every_wearer_leg(tmp_path):
         res = process_leg(leg.recording.acc_m_s2, leg.recording.gyr_rad_s, p.fs_effective_hz, p)
         d = np.abs(res.strides.length_horizontal_m - lengths)
         assert np.median(d) < 1e-3 and d.max() < 5e-3
+
+
+def test_gauss_newton_gain_in_closed_form():
+    """Linear residuals ``r = A u - b``: at ``u = 0`` the gain is the share of ``|b|^2`` in
+    the span of ``A``; at the least-squares solution it is 0; padding rows are ignored;
+    a direction the data do not determine (a zero column) takes nothing."""
+    from calib.fit import gauss_newton_gain
+
+    rng = np.random.default_rng(0)
+    A = rng.normal(size=(30, 3))
+    b = rng.normal(size=30)
+    Q, _ = np.linalg.qr(A)
+    share = float(np.sum((Q.T @ b) ** 2) / (b @ b))
+    assert gauss_newton_gain(A, -b) == pytest.approx(share, rel=1e-12)
+    u = np.linalg.lstsq(A, b, rcond=None)[0]
+    assert gauss_newton_gain(A, A @ u - b) < 1e-25
+    padded_J = np.vstack([A, np.zeros((5, 3))])
+    padded_r = np.concatenate([-b, np.zeros(5)])
+    assert gauss_newton_gain(padded_J, padded_r) == pytest.approx(share, rel=1e-12)
+    assert gauss_newton_gain(np.hstack([A, np.zeros((30, 1))]), -b) == pytest.approx(share)
+
+
+def test_a_fit_that_does_not_converge_writes_nothing(sim, mocap_fit, tmp_path, capsys, monkeypatch):
+    """A fit stopped far from a stationary point (one solver step per solve) is an error
+    with the gain it left, from the API and the command line (exit 2, no file); the
+    fixture's full fit passes the same test."""
+    import calib.calibrate as C
+    from calib.fit import CONVERGED_GAIN, solve
+    from pipeline.sim import write_sim_study
+
+    monkeypatch.setattr(C, "solve", lambda problem, **kw: solve(problem, max_steps=1, **kw))
+    with pytest.raises(FitError, match="did not converge: a Gauss-Newton step"):
+        calibrate(sim[1], CalibrationSpec({"mocap": 1.0}, temperatures=(0.005,)))
+    manifest = write_sim_study(sim[0], tmp_path / "study")
+    out = tmp_path / "cal.json"
+    argv = ["calibrate", str(manifest), "--objective", "mocap", "--out", str(out)]
+    assert main(argv) == 2
+    assert "did not converge" in capsys.readouterr().err
+    assert not out.exists()
+    assert mocap_fit.result.converged and mocap_fit.result.gain <= CONVERGED_GAIN
