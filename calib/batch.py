@@ -5,7 +5,7 @@ Every leg of a batch has the same buffer length and contact slots (padding with 
 see :mod:`calib.layout`), so one compiled function serves every batch of that shape and
 a leg's numbers never depend on which other legs share its batch. Fitted values enter as
 a flat vector ``x`` with an index map ``(L, 3)`` from each leg's (threshold, rate, scale)
-into ``x``: shared and per-leg parameters are the same code.
+into ``x`` (``(L, 4)`` with a pivot radius): shared and per-leg parameters are the same code.
 """
 
 from __future__ import annotations
@@ -97,7 +97,7 @@ def _thetas(x, index):
 
 @partial(jax.jit, static_argnames=("settings",))
 def batch_outputs(data: LegData, x, index, temperature_m_s2, settings: TwinSettings):
-    """Stride and endpoint outputs of every leg; ``x[index]`` is ``(L, 3)``."""
+    """Stride and endpoint outputs of every leg; ``x[index]`` is ``(L, 3)`` or ``(L, 4)``."""
     return batch_forward(data, _thetas(x, index), temperature_m_s2, settings).strides
 
 

@@ -708,11 +708,17 @@ def _calibrate(trials: tuple[Trial, ...], spec: CalibrationSpec, temps) -> Calib
 
 def _final_convergence(result: FitResult) -> FitResult:
     """A fit whose last solve did not converge (:func:`calib.fit.convergence`) is an
-    error: no file."""
+    error: no file. The verdict is the solve's, at the point it found; where a round kept
+    a shortened step instead, the notes say so."""
     if not result.converged:
+        fewer = "--shared-threshold" + (
+            ", --fixed-pivot-radius"
+            if any(p.kind == "pivot_radius" and p.free for p in result.problem.params)
+            else ""
+        )
         raise FitError(
             f"the fit {result.message}; no calibration written: check the recordings and the "
-            "objectives, or fit fewer values (--shared-threshold, --fixed-pivot-radius)"
+            f"objectives, or fit fewer values ({fewer})"
         )
     return result
 

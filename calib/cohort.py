@@ -15,7 +15,8 @@ subject's own (:func:`calib.calibrate.calibrate` pads to the subject's longest l
 so a worker compiles once per shape bucket; with a persistent compilation cache
 (``jax_cache``) a new worker reuses what another one compiled.
 
-A subject whose data is bad (unreadable file, no strides, a fit that runs to a bound)
+A subject whose data is bad (unreadable file, no strides, a fit that runs to a bound or
+does not converge)
 is recorded with ``status`` = the error message and never stops the others. A rerun into
 the same ``DIR`` skips subjects that already have a result (``force`` refits them).
 

@@ -51,9 +51,9 @@ DEFAULT_TEMPERATURES = (0.05, 0.02, 0.005)
 #: and none of them with this one.
 FALLBACK_TEMPERATURES = (0.02, 0.005)
 
-#: A fit has converged when a Gauss-Newton step from its result, along the directions the
-#: data determine, would lower the cost by less than this fraction of it
-#: (:func:`gauss_newton_gain`). The solver's own test (rtol 1e-6 on the step) rarely
+#: A fit has converged when the solver's own test stopped it, or when a Gauss-Newton step
+#: from its result, along the directions the data determine, would lower the cost by less
+#: than this fraction of it (:func:`gauss_newton_gain`). The solver's own test (rtol 1e-6 on the step) rarely
 #: stops it within its step limit, as it creeps along weakly determined thresholds whose
 #: cost no longer changes. Measured at the end of full fits of 6 simulated problems: 1e-15
 #: to 1.1e-6; of the same fits stopped after 3 or 8 steps per solve: 9.7e-4 to 2.1e-2.
@@ -83,7 +83,8 @@ class Param:
 
     kind: str  # "threshold" | "fs" | "scale" | "pivot_radius"
     owner: str  # device id (fs, scale) or subject (threshold, pivot_radius)
-    side: str  # side worn (devices) or leg ("left", "right", "both") for thresholds
+    side: str  # side worn (devices), or leg ("left", "right", "both") for thresholds; "both"
+    # for pivot radii
     init: float
     free: bool = True
     reason: str | None = None  # why it is fixed or undetermined
@@ -110,7 +111,8 @@ class Param:
 @dataclass(frozen=True)
 class FitProblem:
     params: tuple[Param, ...]
-    index: np.ndarray  # (L, 4) into params: threshold, fs, scale, pivot radius of each leg
+    index: np.ndarray  # (L, 3) into params: threshold, fs, scale of each leg; (L, 4) with
+    # the pivot radius where it is fitted
     batch: Batch
     targets: Targets
     weights: dict[str, float]
@@ -317,6 +319,8 @@ def gauss_newton_gain(J: np.ndarray, r: np.ndarray) -> float:
     columns normalised, as :func:`_uncertainty`): the fraction of the cost a full
     Gauss-Newton step would remove if the residuals were linear. 0 at a stationary point;
     the padding's zero residuals are left out."""
+    if not (np.all(np.isfinite(r)) and np.all(np.isfinite(J))):
+        return float("inf")
     live = np.abs(r) > 0
     r, J = r[live], J[live]
     if r.size == 0 or J.size == 0:

@@ -160,12 +160,15 @@ class Calibration:
             for k in DEVICE_KEYS:
                 if k in dev:
                     changes[k] = dev[k].value
-        leg = self.wearers.get(subject, {}).get(side)
-        if leg is None:
-            leg = self.defaults.get(side, {})
+        # each wearer-leg value: the wearer's own, else the per-side default (a wearer
+        # entry may hold only some of them, e.g. a radius fitted for a side not recorded)
+        leg = self.wearers.get(subject, {}).get(side, {})
+        default = self.defaults.get(side, {})
         for k in LEG_KEYS:
             if k in leg:
                 changes[k] = leg[k].value
+            elif k in default:
+                changes[k] = default[k].value
         return base.replace(**changes), notes
 
 

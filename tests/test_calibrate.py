@@ -323,6 +323,7 @@ def test_gauss_newton_gain_in_closed_form():
     padded_r = np.concatenate([-b, np.zeros(5)])
     assert gauss_newton_gain(padded_J, padded_r) == pytest.approx(share, rel=1e-12)
     assert gauss_newton_gain(np.hstack([A, np.zeros((30, 1))]), -b) == pytest.approx(share)
+    assert gauss_newton_gain(A, np.where(np.arange(30) == 3, np.nan, -b)) == np.inf
 
 
 def test_a_fit_that_does_not_converge_writes_nothing(sim, mocap_fit, tmp_path, capsys, monkeypatch):

@@ -130,3 +130,16 @@ def test_leg_params_defaults_are_the_seeds():
     assert (p.hp_cutoff_hz, p.lp_cutoff_hz, p.kp_init, p.kp_stance) == (0.001, 5.0, 1.0, 0.5)
     with pytest.raises(InputError, match="scale"):
         LegParams(scale=-1.0)
+
+
+def test_a_wearer_entry_with_some_values_takes_the_others_from_the_defaults():
+    """A wearer side that holds only a pivot radius (fitted for both legs, one leg
+    recorded) keeps the per-side default threshold, and the radius overrides the one in
+    the provenance settings."""
+    cal = _cal()
+    cal.wearers["S02"] = {"right": {"pivot_radius_m": FittedValue(0.26, 0.004)}}
+    cal.provenance["settings"] = {"zupt": "pivot", "pivot_radius_m": 0.28}
+    p, _ = cal.leg_params(subject="S02", side="right", device="BR01-R")
+    assert p.pivot_radius_m == 0.26 and p.stationary_threshold_m_s2 == 0.55
+    p, _ = cal.leg_params(subject="S02", side="left", device="BR01-L")
+    assert p.pivot_radius_m == 0.28 and p.stationary_threshold_m_s2 == 0.5

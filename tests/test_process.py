@@ -232,6 +232,12 @@ def test_calibration_for_other_devices(tmp_path, capsys):
     t = pd.read_csv(tmp_path / "dt.csv")
     assert t.fs_used_hz.iloc[0] == 257.0 and t.fs_source.iloc[0] == "calibration"
     assert t.scale.iloc[0] == 1.02
+    # a manifest names each leg's device: --device is refused there
+    manifest = tmp_path / "manifest.csv"
+    manifest.write_text(f"subject,trial,side,imu_path,fs_nominal_hz\nS,1,left,{path.name},256\n")
+    assert main(["process", str(manifest), "--device", "X", "--out", str(tmp_path / "m.csv")]) == 2
+    assert "device column" in capsys.readouterr().err
+    assert not (tmp_path / "m.csv").exists()
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"schema": "other/2"}))
     assert (

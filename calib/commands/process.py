@@ -63,6 +63,11 @@ def load_input(args) -> tuple:
     if not path.exists():
         raise InputError(f"'{path}': no such file")
     if is_manifest(path):
+        if args.device:
+            raise InputError(
+                f"'{path}': --device names the device of a single recording; a manifest "
+                "names each leg's device in its device column"
+            )
         return read_manifest(path)
     rec = read_imu(path, fmt=args.fmt, side=args.side, device=args.device or path.stem)
     return Study((Trial(subject=rec.subject, trial=rec.trial or "1", **{rec.side: rec}),))
