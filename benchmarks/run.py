@@ -518,6 +518,26 @@ def _nm_default(cost, x0, target, budget):
     return state["hit"], state["n"], float(res.fun)
 
 
+def _twin_cost_fn(args, calls: list | None = None):
+    """``u -> 0.5 |r|^2`` of the twin's residuals through a fresh jit of the production
+    residual (its first call compiles); each call's seconds are appended to ``calls``."""
+    import equinox as eqx
+
+    from calib import fit as F
+    from calib._jax import jnp
+
+    jit_nm = eqx.filter_jit(lambda u, a: F._residual_fn(u, a))
+
+    def cost(u):
+        s = time.perf_counter()
+        r = np.asarray(jit_nm(jnp.asarray(u), args))
+        if calls is not None:
+            calls.append(time.perf_counter() - s)
+        return float(0.5 * r @ r)
+
+    return cost
+
+
 def _time(fn, *a):
     s = time.perf_counter()
     fn(*a)
@@ -528,7 +548,6 @@ def bench_fit():
     """Issue 6, Efficiency: the gradient-based fit against derivative-free search on the
     same cost, 0.5 |r|^2 of the mocap objective in the fit's unconstrained parameters, at
     the final temperature on the twin, and on the runtime (hard stance)."""
-    import equinox as eqx
     import jax
 
     from calib import fit as F
@@ -644,14 +663,8 @@ def bench_fit():
     # 2. Nelder-Mead on the twin at the final temperature, through a fresh jit of the
     # production residual (its first call compiles: cold includes it, warm does not)
     budget_nm, step = 2000, 0.5
-    jit_nm = eqx.filter_jit(lambda u, a: F._residual_fn(u, a))
     calls = []
-
-    def twin_cost(u):
-        s = time.perf_counter()
-        r = np.asarray(jit_nm(jnp.asarray(u), args))
-        calls.append(time.perf_counter() - s)
-        return float(0.5 * r @ r)
+    twin_cost = _twin_cost_fn(args, calls)
 
     tg_twin = [m * target_twin for m in tol]
     hits, n_all, t_all, best = _search(twin_cost, u0, tg_twin, "nm", budget_nm, step=step)
@@ -789,7 +802,6 @@ def _fit_spread(g1, nm, step, budget, seeds=(1, 2, 3, 4)):
     """The two figures of the ratio (one LM run at the final temperature from the start,
     Nelder-Mead on the twin with the same simplex) on the same set-up simulated with other
     seeds, so that the seed-0 ratio can be read against its spread."""
-    import equinox as eqx
 
     from calib import fit as F
     from calib._jax import jnp
@@ -806,13 +818,7 @@ def _fit_spread(g1, nm, step, budget, seeds=(1, 2, 3, 4)):
 
         _, events, t0 = _counted(lm1)
         hit = _first_hit(events, t0, target, T)
-        args = F._args(problem, T)
-        jit_nm = eqx.filter_jit(lambda u, a: F._residual_fn(u, a))
-
-        def cost(u, args=args, jit_nm=jit_nm):
-            r = np.asarray(jit_nm(jnp.asarray(u), args))
-            return float(0.5 * r @ r)
-
+        cost = _twin_cost_fn(F._args(problem, T))
         hits, *_ = _search(cost, np.zeros(n_free), [target], "nm", budget, step=step)
         out.append(
             (

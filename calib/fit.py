@@ -321,32 +321,38 @@ def gauss_newton_gain(J: np.ndarray, r: np.ndarray) -> float:
     the padding's zero residuals are left out."""
     if not (np.all(np.isfinite(r)) and np.all(np.isfinite(J))):
         return float("inf")
-    live = np.abs(r) > 0
-    r, J = r[live], J[live]
+    r, J, _, U, sv, _ = _live_svd(r, J)
     if r.size == 0 or J.size == 0:
         return 0.0
-    col = np.linalg.norm(J, axis=0)
-    U, sv, _ = np.linalg.svd(J / np.where(col > 0, col, 1.0), full_matrices=False)
     keep = sv > 1e-6 * sv.max() if sv.size and sv.max() > 0 else np.zeros(sv.size, bool)
     proj = U[:, keep].T @ r
     return float(proj @ proj / (r @ r))
+
+
+def _live_svd(r: np.ndarray, J: np.ndarray):
+    """The residuals and Jacobian rows that are not padding (``r != 0``), the Jacobian's
+    column norms, and the SVD ``U, sv, Vt`` of the Jacobian with normalised columns."""
+    live = np.abs(r) > 0
+    r, J = r[live], J[live]
+    col = np.linalg.norm(J, axis=0)
+    if J.size == 0:
+        return r, J, col, np.zeros((r.size, 0)), np.zeros(0), np.zeros((0, J.shape[1]))
+    U, sv, Vt = np.linalg.svd(J / np.where(col > 0, col, 1.0), full_matrices=False)
+    return r, J, col, U, sv, Vt
 
 
 def _uncertainty(problem: FitProblem, u, r: np.ndarray, J: np.ndarray):
     """Standard errors ``s^2 (J^T J)^-1`` in ``u`` (relative), carried to the values; a
     parameter whose direction the Jacobian cannot resolve is reported as undetermined.
     ``r`` and ``J`` are the residuals and their Jacobian at ``u``."""
-    live = np.abs(r) > 0
-    J = J[live]
+    r, J, col, _, sv, Vt = _live_svd(r, J)
     n, p = J.shape
     values = np.asarray(problem.values(u))
     se = np.full(len(problem.params), np.nan)
     reasons: list[str | None] = [q.reason for q in problem.params]
     free_idx = np.flatnonzero(problem.free)
     dof = max(n - p, 1)
-    s2 = float(r[live] @ r[live]) / dof
-    col = np.linalg.norm(J, axis=0)
-    U, sv, Vt = np.linalg.svd(J / np.where(col > 0, col, 1.0), full_matrices=False)
+    s2 = float(r @ r) / dof
     weak = sv < 1e-6 * sv.max() if sv.size else np.zeros(0, bool)
     undetermined = np.zeros(p, bool)
     undetermined |= col < 1e-12
