@@ -790,12 +790,57 @@ def bench_fit():
         f"residual alone in {compile_nm:.1f} s; the runtime's first call costs "
         f"{runtime_first_s:.2f} s (numba's on-disk cache)"
     )
+    _threshold_profile(problem, fr, args, target_twin)
     _fit_spread(
         g1=rows[("LM, one run at final T from start", "twin")]["per"].get(1.01),
         nm=rows[(nm_name, "twin")]["per"].get(1.01),
         step=step,
         budget=budget_nm,
     )
+
+
+def _threshold_profile(problem, fr, args, target, half=0.1, step=0.0025):
+    """Why the gradient fit creeps: the cost at the final temperature along each fitted
+    threshold (the other values held at the fit), on a grid of ``step`` m/s^2 within
+    ``half`` of the fitted value. Prints how far each way the cost stays within + 1 %, and
+    what it is 0.02 m/s^2 beyond the fit on each side."""
+    from calib import fit as F
+    from calib._jax import jnp
+
+    init, lo, hi = (np.asarray(a) for a in F._init_bounds(problem))
+    free = np.flatnonzero(problem.free)
+    u_fit = F.logit_bounded(fr.values[free], lo[free], hi[free]) - F.logit_bounded(
+        init[free], lo[free], hi[free]
+    )
+    offsets = np.arange(-half, half + step / 2, step)
+    print(
+        f"\n  the cost along each threshold at the final temperature, the others held at the "
+        f"gradient fit (grid {step:g} m/s^2; + 1 % of the fit's cost is {0.01 * target:.2f}):"
+    )
+    for j, i in enumerate(free):
+        p = problem.params[i]
+        if p.kind != "threshold":
+            continue
+        costs = []
+        for d in offsets:
+            v = np.clip(fr.values[i] + d, lo[i] + 1e-9, hi[i] - 1e-9)
+            u = u_fit.copy()
+            u[j] = F.logit_bounded(v, lo[i], hi[i]) - F.logit_bounded(init[i], lo[i], hi[i])
+            r = np.asarray(F._residual_jit(jnp.asarray(u), args))
+            costs.append(0.5 * r @ r)
+        rel = np.asarray(costs) / target - 1.0
+        mid = int(np.argmin(np.abs(offsets)))
+        inside = rel <= 0.01
+        below = mid - next((k for k in range(mid, -1, -1) if not inside[k]), -1) - 1
+        above = next((k for k in range(mid, len(rel)) if not inside[k]), len(rel)) - mid - 1
+        k2 = int(round(0.02 / step))
+        edge = below == mid or above == len(rel) - 1 - mid
+        print(
+            f"  {p.name:<40} fitted {fr.values[i]:.3f}: within + 1 % from "
+            f"-{below * step:.4f} to +{above * step:.4f} m/s^2"
+            f"{' (a grid edge)' if edge else ''}; 0.02 below {rel[mid - k2]:+.1%}, "
+            f"0.02 above {rel[mid + k2]:+.1%}"
+        )
 
 
 def _fit_spread(g1, nm, step, budget, seeds=(1, 2, 3, 4)):
