@@ -841,6 +841,9 @@ def _threshold_profile(problem, fr, args, target, half=0.1, step=0.0025):
             f"{' (a grid edge)' if edge else ''}; 0.02 below {rel[mid - k2]:+.1%}, "
             f"0.02 above {rel[mid + k2]:+.1%}"
         )
+    for e in F.one_sided_edges(problem, fr.values, fr.se, fr.reasons, fr.temperature):
+        verdict = e.note() if e.steep_side else f"{e.param.name}: no edge within 2 SE"
+        print(f"  {verdict}")
 
 
 def _fit_spread(g1, nm, step, budget, seeds=(1, 2, 3, 4)):

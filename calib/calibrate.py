@@ -67,10 +67,12 @@ from .batch import Batch, LegKey, batch_outputs, build_batch, round_up
 from .fit import (
     DEFAULT_TEMPERATURES,
     FALLBACK_TEMPERATURES,
+    Edge,
     FitProblem,
     FitResult,
     Param,
     logit_bounded,
+    one_sided_edges,
     solve,
     with_init,
 )
@@ -150,6 +152,9 @@ class Calibrated:
     parity_max_mm: float
     notes: tuple[str, ...]
     spec: CalibrationSpec
+    edges: tuple[Edge, ...] = ()
+    """The cost 2 standard errors either side of each determined threshold
+    (:func:`calib.fit.one_sided_edges`); a note names those at an edge."""
 
 
 def _legs(trials: tuple[Trial, ...]) -> list[LegInput]:
@@ -693,6 +698,8 @@ def _calibrate(trials: tuple[Trial, ...], spec: CalibrationSpec, temps) -> Calib
             parity = float("inf")
     _check_bounds(result, params)
     result = _final_convergence(result)
+    edges = one_sided_edges(problem, result.values, result.se, result.reasons, temps[-1])
+    notes += [e.note() for e in edges if e.steep_side]
     return Calibrated(
         result,
         tuple(legs),
@@ -703,6 +710,7 @@ def _calibrate(trials: tuple[Trial, ...], spec: CalibrationSpec, temps) -> Calib
         parity,
         tuple(notes),
         spec,
+        edges,
     )
 
 

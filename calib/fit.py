@@ -38,6 +38,9 @@ __all__ = [
     "SOLVER_NAME",
     "CONVERGED_GAIN",
     "gauss_newton_gain",
+    "ONE_SIDED_FACTOR",
+    "Edge",
+    "one_sided_edges",
 ]
 
 #: Stance temperatures (m/s^2) of the annealing, soft to hard; the last is the one at
@@ -381,6 +384,100 @@ def _uncertainty(problem: FitProblem, u, r: np.ndarray, J: np.ndarray):
                 "exceeds a quarter of its value"
             )
     return values, se, tuple(reasons)
+
+
+#: A determined threshold is reported as sitting at an edge when, 2 standard errors to one
+#: side of it (the other values held), the cost rises by more than this many times what the
+#: quadratic model behind the standard error (Gauss-Newton, ``J^T J``) predicts there.
+#: Measured at the fits of the fit bench's problem (paper foot pair, seeds 0-3): the
+#: hemiparetic wearer's right threshold rises 11-47 times the quadratic 2 SE above it and
+#: 0.0-0.1 times 2 SE below. Where the cost is smooth the model is still off by up to 2.2
+#: times (the tests' healthy pair, steps of 0.001 to 0.01 SE), hence 5.
+ONE_SIDED_FACTOR = 5.0
+
+
+@dataclass(frozen=True)
+class Edge:
+    """The cost 2 standard errors either side of a fitted threshold, the others held."""
+
+    param: Param
+    value: float
+    se: float
+    below: float  # value - 2 se (within the bounds)
+    above: float  # value + 2 se
+    rise_below: float  # cost there minus the fit's, as a fraction of the fit's cost
+    rise_above: float
+    quadratic_below: float  # the same rise predicted by the Jacobian's quadratic model
+    quadratic_above: float
+
+    @property
+    def steep_side(self) -> str | None:
+        """ "above" or "below" where the cost rises more than :data:`ONE_SIDED_FACTOR` times
+        the quadratic's rise (the steeper of the two), else None."""
+        ratios = {
+            "above": self.rise_above / max(self.quadratic_above, 1e-12),
+            "below": self.rise_below / max(self.quadratic_below, 1e-12),
+        }
+        side = max(ratios, key=ratios.get)
+        return side if ratios[side] > ONE_SIDED_FACTOR else None
+
+    def note(self) -> str:
+        side = self.steep_side
+        other = "below" if side == "above" else "above"
+        at = {"above": self.above, "below": self.below}
+        rise = {"above": self.rise_above, "below": self.rise_below}
+        quad = {"above": self.quadratic_above, "below": self.quadratic_below}
+        p = self.param
+        return (
+            f"{p.kind} of {p.owner} ({p.side}) {self.value:.4g} +- {self.se:.2g} sits at an "
+            f"edge of the cost: 2 SE {side} ({at[side]:.4g}) the cost rises by {rise[side]:.0%},"
+            f" 2 SE {other} ({at[other]:.4g}) by {rise[other]:.1%}, where the quadratic that "
+            f"the standard error assumes rises by {quad[side]:.1%}; the standard error is not "
+            f"an interval there, and a recording that moves differently from the fitting "
+            f"trials may cross the edge"
+        )
+
+
+def one_sided_edges(
+    problem: FitProblem, values: np.ndarray, se: np.ndarray, reasons, temperature: float
+) -> tuple[Edge, ...]:
+    """For each free threshold with a standard error (and no reason against it), the cost
+    at ``value +- 2 se`` with the other values held, against the quadratic model of the
+    Jacobian at ``values``. Costs one Jacobian and two residuals per such threshold, all of
+    the compiled fit's shapes."""
+    problem = with_init(problem, values)
+    free = np.flatnonzero(problem.free)
+    todo = [
+        (j, i)
+        for j, i in enumerate(free)
+        if problem.params[i].kind == "threshold" and np.isfinite(se[i]) and reasons[i] is None
+    ]
+    if not todo:
+        return ()
+    args = _args(problem, temperature)
+    u0 = np.zeros(free.size)
+    r = np.asarray(_residual_jit(jnp.asarray(u0), args))
+    J = np.asarray(_jacobian_jit(jnp.asarray(u0), args))
+    cost = float(0.5 * r @ r)
+    g, h = J.T @ r, np.sum(J * J, axis=0)
+    out = []
+    for j, i in todo:
+        p = problem.params[i]
+        lo, hi = p.bounds
+        z0 = logit_bounded(values[i], lo, hi)
+        ends = []
+        for sign in (-1.0, 1.0):
+            v = float(np.clip(values[i] + 2.0 * sign * se[i], lo, hi))
+            du = float(logit_bounded(v, lo, hi) - z0)
+            u = u0.copy()
+            u[j] = du
+            rr = np.asarray(_residual_jit(jnp.asarray(u), args))
+            rise = (0.5 * rr @ rr - cost) / cost if cost > 0 else 0.0
+            quad = (g[j] * du + 0.5 * h[j] * du * du) / cost if cost > 0 else 0.0
+            ends.append((v, float(rise), float(quad)))
+        (vb, rb, qb), (va, ra, qa) = ends
+        out.append(Edge(p, float(values[i]), float(se[i]), vb, va, rb, ra, qb, qa))
+    return tuple(out)
 
 
 def with_init(

@@ -344,3 +344,34 @@ def test_a_fit_that_does_not_converge_writes_nothing(sim, mocap_fit, tmp_path, c
     assert "did not converge" in capsys.readouterr().err
     assert not out.exists()
     assert mocap_fit.result.converged and mocap_fit.result.gain <= CONVERGED_GAIN
+
+
+def test_a_threshold_at_an_edge_of_the_cost_is_named(mocap_fit):
+    """The healthy pair's determined threshold lies in a smooth valley: no edge at its
+    standard error. Five times that error reaches where stance takes in whole swings
+    (thresholds above 3 m/s^2): the cost there rises far more than the quadratic the
+    standard error assumes, and only on that side (below, the bound stops it)."""
+    from calib.fit import ONE_SIDED_FACTOR, one_sided_edges
+
+    res = mocap_fit.result
+    edges = mocap_fit.edges
+    determined = [
+        i
+        for i, p in enumerate(mocap_fit.params)
+        if p.kind == "threshold" and p.free and res.reasons[i] is None
+    ]
+    assert determined and len(edges) == len(determined)
+    assert all(e.steep_side is None for e in edges)
+    assert not any("edge of the cost" in n for n in mocap_fit.notes)
+    for e in edges:
+        assert e.below < e.value < e.above
+        assert e.quadratic_below > 0 and e.quadratic_above > 0
+
+    wide = res.se.copy()
+    wide[determined] *= 5.0
+    (e,) = one_sided_edges(res.problem, res.values, wide, res.reasons, res.temperature)
+    assert e.above > 3.0
+    assert e.steep_side == "above"
+    assert e.rise_above > ONE_SIDED_FACTOR * e.quadratic_above
+    assert e.rise_below < e.quadratic_below
+    assert f"2 SE above ({e.above:.4g})" in e.note()
