@@ -841,7 +841,7 @@ def _threshold_profile(problem, fr, args, target, half=0.1, step=0.0025):
             f"{' (a grid edge)' if edge else ''}; 0.02 below {rel[mid - k2]:+.1%}, "
             f"0.02 above {rel[mid + k2]:+.1%}"
         )
-    for e in F.one_sided_edges(problem, fr.values, fr.se, fr.reasons, fr.temperature):
+    for e in fr.edges:
         verdict = e.note() if e.steep_side else f"{e.param.name}: no edge within 2 SE"
         print(f"  {verdict}")
 

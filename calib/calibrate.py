@@ -72,7 +72,6 @@ from .fit import (
     FitResult,
     Param,
     logit_bounded,
-    one_sided_edges,
     solve,
     with_init,
 )
@@ -153,8 +152,9 @@ class Calibrated:
     notes: tuple[str, ...]
     spec: CalibrationSpec
     edges: tuple[Edge, ...] = ()
-    """The cost 2 standard errors either side of each determined threshold
-    (:func:`calib.fit.one_sided_edges`); a note names those at an edge."""
+    """The cost 2 standard errors either side of each determined threshold, at the last
+    solve's result (:func:`calib.fit.one_sided_edges`; empty where a round kept other
+    values); a note names those at an edge."""
 
 
 def _legs(trials: tuple[Trial, ...]) -> list[LegInput]:
@@ -651,10 +651,11 @@ def _calibrate(trials: tuple[Trial, ...], spec: CalibrationSpec, temps) -> Calib
                 " kept the previous values"
             )
             if result is None:
-                result = replace(fitted, values=start)
+                result = replace(fitted, values=start, edges=())
             break
         values, batch, problem, cost_prev, how = accepted
-        result = fitted if how == "full" else replace(fitted, values=values)
+        # the edges are the solve's, at its result: at other values they mean nothing
+        result = fitted if how == "full" else replace(fitted, values=values, edges=())
         if how == "thresholds kept":
             # the thresholds the fit wanted break the runtime's contacts: hold them
             problem = replace(
@@ -698,7 +699,7 @@ def _calibrate(trials: tuple[Trial, ...], spec: CalibrationSpec, temps) -> Calib
             parity = float("inf")
     _check_bounds(result, params)
     result = _final_convergence(result)
-    edges = one_sided_edges(problem, result.values, result.se, result.reasons, temps[-1])
+    edges = result.edges
     notes += [e.note() for e in edges if e.steep_side]
     return Calibrated(
         result,

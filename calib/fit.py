@@ -149,6 +149,9 @@ class FitResult:
     gain: float = float("nan")
     """What a Gauss-Newton step from the result would still take off the cost, as a
     fraction of it (:func:`gauss_newton_gain`)."""
+    edges: tuple = ()
+    """The cost 2 standard errors either side of each determined threshold at the result
+    (:func:`one_sided_edges`, :class:`Edge`)."""
 
 
 def _init_bounds(problem: FitProblem):
@@ -280,6 +283,7 @@ def solve(
     gain = gauss_newton_gain(J, r)
     converged, msg = convergence(ok_all, gain)
     values, se, reasons = _uncertainty(problem, u, r, J)
+    edges = one_sided_edges(problem, np.asarray(u), se, reasons, temperatures[-1], r, J)
     n_res = int(np.count_nonzero(r))
     solver_name = name
     return FitResult(
@@ -297,6 +301,7 @@ def solve(
         solver_name,
         tuple(starts),
         gain,
+        edges,
     )
 
 
@@ -387,66 +392,98 @@ def _uncertainty(problem: FitProblem, u, r: np.ndarray, J: np.ndarray):
 
 
 #: A determined threshold is reported as sitting at an edge when, 2 standard errors to one
-#: side of it (the other values held), the cost rises by more than this many times what the
-#: quadratic model behind the standard error (Gauss-Newton, ``J^T J``) predicts there.
-#: Measured at the fits of the fit bench's problem (paper foot pair, seeds 0-3): the
-#: hemiparetic wearer's right threshold rises 11-47 times the quadratic 2 SE above it and
-#: 0.0-0.1 times 2 SE below. Where the cost is smooth the model is still off by up to 2.2
-#: times (the tests' healthy pair, steps of 0.001 to 0.01 SE), hence 5.
+#: side of it (the other values held), the cost rises by more than this many times the
+#: curvature term of the fit's Gauss-Newton quadratic there (``0.5 J^T J du^2`` in the fit's
+#: parameters; the gradient term is taken off the rise, so a point that is not exactly the
+#: minimum is judged on its curvature alone). Measured at the fits of the fit bench's
+#: problem (paper foot pair, seeds 0-3): the hemiparetic wearer's right threshold rises 11
+#: to 47 times that 2 SE above it and 0.05 to 0.10 times 2 SE below; the tests' healthy pair,
+#: whose cost is flatter than the quadratic, 0.03 to 0.24 times.
 ONE_SIDED_FACTOR = 5.0
 
 
 @dataclass(frozen=True)
 class Edge:
-    """The cost 2 standard errors either side of a fitted threshold, the others held."""
+    """The cost 2 standard errors either side of a fitted threshold, the others held.
+
+    Rises are the cost there minus the fit's, as a fraction of the fit's cost; ``slope_*``
+    and ``curvature_*`` are the gradient and curvature terms of the Gauss-Newton quadratic
+    in the same units. A side whose value was clipped to a bound is not judged."""
 
     param: Param
     value: float
     se: float
-    below: float  # value - 2 se (within the bounds)
+    below: float  # value - 2 se, within the bounds
     above: float  # value + 2 se
-    rise_below: float  # cost there minus the fit's, as a fraction of the fit's cost
+    rise_below: float
     rise_above: float
-    quadratic_below: float  # the same rise predicted by the Jacobian's quadratic model
-    quadratic_above: float
+    slope_below: float
+    slope_above: float
+    curvature_below: float
+    curvature_above: float
+    clipped_below: bool = False
+    clipped_above: bool = False
+
+    def _ratio(self, side: str) -> float:
+        if getattr(self, f"clipped_{side}"):
+            return 0.0
+        rise = getattr(self, f"rise_{side}")
+        if not np.isfinite(rise):
+            return float("inf")
+        curv = getattr(self, f"curvature_{side}")
+        excess = rise - getattr(self, f"slope_{side}")
+        return excess / curv if curv > 0 else (float("inf") if excess > 0 else 0.0)
 
     @property
     def steep_side(self) -> str | None:
-        """ "above" or "below" where the cost rises more than :data:`ONE_SIDED_FACTOR` times
-        the quadratic's rise (the steeper of the two), else None."""
-        ratios = {
-            "above": self.rise_above / max(self.quadratic_above, 1e-12),
-            "below": self.rise_below / max(self.quadratic_below, 1e-12),
-        }
-        side = max(ratios, key=ratios.get)
+        """ "above" or "below" where the rise, less the quadratic's gradient term, is more
+        than :data:`ONE_SIDED_FACTOR` times its curvature term (the steeper side), else
+        None."""
+        ratios = {side: self._ratio(side) for side in ("above", "below")}
+        side = "above" if ratios["above"] >= ratios["below"] else "below"
         return side if ratios[side] > ONE_SIDED_FACTOR else None
 
     def note(self) -> str:
-        side = self.steep_side
+        side = self.steep_side or "above"
         other = "below" if side == "above" else "above"
-        at = {"above": self.above, "below": self.below}
-        rise = {"above": self.rise_above, "below": self.rise_below}
-        quad = {"above": self.quadratic_above, "below": self.quadratic_below}
+
+        def at(s):
+            v = getattr(self, s)
+            return f"{v:.4g}, its bound" if getattr(self, f"clipped_{s}") else f"{v:.4g}"
+
+        def rise(s):
+            r = getattr(self, f"rise_{s}")
+            return f"by {r:.1%}" if np.isfinite(r) else "to a non-finite value"
+
+        quad = getattr(self, f"slope_{side}") + getattr(self, f"curvature_{side}")
         p = self.param
         return (
             f"{p.kind} of {p.owner} ({p.side}) {self.value:.4g} +- {self.se:.2g} sits at an "
-            f"edge of the cost: 2 SE {side} ({at[side]:.4g}) the cost rises by {rise[side]:.0%},"
-            f" 2 SE {other} ({at[other]:.4g}) by {rise[other]:.1%}, where the quadratic that "
-            f"the standard error assumes rises by {quad[side]:.1%}; the standard error is not "
-            f"an interval there, and a recording that moves differently from the fitting "
-            f"trials may cross the edge"
+            f"edge of the cost: 2 SE {side} ({at(side)}) the cost rises {rise(side)}, 2 SE "
+            f"{other} ({at(other)}) {rise(other)}, where the fit's Gauss-Newton quadratic "
+            f"rises by {quad:.1%}; the standard error is not an interval there, and a "
+            f"recording that moves differently from the fitting trials may cross the edge"
         )
 
 
 def one_sided_edges(
-    problem: FitProblem, values: np.ndarray, se: np.ndarray, reasons, temperature: float
+    problem: FitProblem,
+    u,
+    se: np.ndarray,
+    reasons,
+    temperature: float,
+    r: np.ndarray | None = None,
+    J: np.ndarray | None = None,
 ) -> tuple[Edge, ...]:
     """For each free threshold with a standard error (and no reason against it), the cost
-    at ``value +- 2 se`` with the other values held, against the quadratic model of the
-    Jacobian at ``values``. Costs one Jacobian and two residuals per such threshold, all of
-    the compiled fit's shapes."""
-    problem = with_init(problem, values)
+    at ``value +- 2 se`` with the other values held, against the Gauss-Newton quadratic of
+    the Jacobian at ``u`` (the fit's parameters; ``r`` and ``J`` there if known).
+    :func:`solve` runs it at its result, whose standard errors come from the same ``J``;
+    at another point the local curvature of the hard-limit cost says little, so the check
+    means nothing there. Costs two residuals per such threshold (and the Jacobian if not
+    given), all of the compiled fit's shapes."""
     free = np.flatnonzero(problem.free)
+    values = np.asarray(problem.values(jnp.asarray(u)))
     todo = [
         (j, i)
         for j, i in enumerate(free)
@@ -455,10 +492,13 @@ def one_sided_edges(
     if not todo:
         return ()
     args = _args(problem, temperature)
-    u0 = np.zeros(free.size)
-    r = np.asarray(_residual_jit(jnp.asarray(u0), args))
-    J = np.asarray(_jacobian_jit(jnp.asarray(u0), args))
+    u0 = np.asarray(u, float)
+    if r is None or J is None:
+        r = np.asarray(_residual_jit(jnp.asarray(u0), args))
+        J = np.asarray(_jacobian_jit(jnp.asarray(u0), args))
     cost = float(0.5 * r @ r)
+    if not (np.isfinite(cost) and cost > 0 and np.all(np.isfinite(J))):
+        return ()
     g, h = J.T @ r, np.sum(J * J, axis=0)
     out = []
     for j, i in todo:
@@ -467,16 +507,18 @@ def one_sided_edges(
         z0 = logit_bounded(values[i], lo, hi)
         ends = []
         for sign in (-1.0, 1.0):
-            v = float(np.clip(values[i] + 2.0 * sign * se[i], lo, hi))
+            want = values[i] + 2.0 * sign * se[i]
+            v = float(np.clip(want, lo, hi))
             du = float(logit_bounded(v, lo, hi) - z0)
-            u = u0.copy()
-            u[j] = du
-            rr = np.asarray(_residual_jit(jnp.asarray(u), args))
-            rise = (0.5 * rr @ rr - cost) / cost if cost > 0 else 0.0
-            quad = (g[j] * du + 0.5 * h[j] * du * du) / cost if cost > 0 else 0.0
-            ends.append((v, float(rise), float(quad)))
-        (vb, rb, qb), (va, ra, qa) = ends
-        out.append(Edge(p, float(values[i]), float(se[i]), vb, va, rb, ra, qb, qa))
+            uu = u0.copy()
+            uu[j] += du
+            rr = np.asarray(_residual_jit(jnp.asarray(uu), args))
+            rise = float((0.5 * rr @ rr - cost) / cost)
+            ends.append(
+                (v, rise, float(g[j] * du / cost), float(0.5 * h[j] * du * du / cost), v != want)
+            )
+        (vb, rb, sb, cb, xb), (va, ra, sa, ca, xa) = ends
+        out.append(Edge(p, float(values[i]), float(se[i]), vb, va, rb, ra, sb, sa, cb, ca, xb, xa))
     return tuple(out)
 
 

@@ -347,31 +347,63 @@ def test_a_fit_that_does_not_converge_writes_nothing(sim, mocap_fit, tmp_path, c
 
 
 def test_a_threshold_at_an_edge_of_the_cost_is_named(mocap_fit):
-    """The healthy pair's determined threshold lies in a smooth valley: no edge at its
-    standard error. Five times that error reaches where stance takes in whole swings
-    (thresholds above 3 m/s^2): the cost there rises far more than the quadratic the
-    standard error assumes, and only on that side (below, the bound stops it)."""
+    """The healthy pair's determined threshold: its cost 2 SE either side rises less than the
+    fit's Gauss-Newton quadratic, so no edge and no note. Five times its standard error
+    reaches thresholds above 3 m/s^2, where stance takes in whole swings: the cost there
+    rises far more than the quadratic's curvature."""
     from calib.fit import ONE_SIDED_FACTOR, one_sided_edges
 
     res = mocap_fit.result
-    edges = mocap_fit.edges
     determined = [
         i
         for i, p in enumerate(mocap_fit.params)
         if p.kind == "threshold" and p.free and res.reasons[i] is None
     ]
-    assert determined and len(edges) == len(determined)
-    assert all(e.steep_side is None for e in edges)
+    assert determined and len(mocap_fit.edges) == len(determined)
+    (e,) = mocap_fit.edges
+    assert e.steep_side is None
     assert not any("edge of the cost" in n for n in mocap_fit.notes)
-    for e in edges:
-        assert e.below < e.value < e.above
-        assert e.quadratic_below > 0 and e.quadratic_above > 0
+    assert e.below < e.value < e.above
+    assert e.rise_above < e.slope_above + e.curvature_above
+    assert e.rise_below < e.slope_below + e.curvature_below
 
+    # the final problem starts at the result, so u = 0 is the fit
+    n_free = int(res.problem.free.sum())
+    assert np.allclose(np.asarray(res.problem.values(np.zeros(n_free))), res.values)
     wide = res.se.copy()
     wide[determined] *= 5.0
-    (e,) = one_sided_edges(res.problem, res.values, wide, res.reasons, res.temperature)
-    assert e.above > 3.0
+    (w,) = one_sided_edges(res.problem, np.zeros(n_free), wide, res.reasons, res.temperature)
+    assert w.above > 2.5 and not w.clipped_above
+    assert w.steep_side == "above"
+    assert w.rise_above - w.slope_above > ONE_SIDED_FACTOR * w.curvature_above
+    assert f"2 SE above ({w.above:.4g})" in w.note()
+
+
+def test_edge_verdicts_in_closed_form():
+    """:class:`calib.fit.Edge` on made-up figures: the rise less the gradient term against
+    the curvature term, either side; a clipped side is not judged; a non-finite cost is an
+    edge."""
+    from calib.fit import ONE_SIDED_FACTOR, Edge, Param
+
+    p = Param("threshold", "S01", "right", 0.5)
+    # quadratic both sides: rise = slope + curvature
+    e = Edge(p, 0.5, 0.01, 0.48, 0.52, 0.09, 0.11, -0.01, 0.01, 0.1, 0.1)
+    assert e.steep_side is None
+    # steep below: the rise there is 20x the curvature once the gradient term is taken off
+    e = Edge(p, 0.5, 0.01, 0.48, 0.52, 1.99, 0.01, -0.01, 0.01, 0.1, 0.1)
+    assert e.steep_side == "below"
+    assert "2 SE below (0.48) the cost rises by 199.0%" in e.note()
+    # off the minimum: a large gradient term explains the rise, so no edge
+    e = Edge(p, 0.5, 0.01, 0.48, 0.52, -0.9, 1.1, -1.0, 1.0, 0.1, 0.1)
+    assert e.steep_side is None
+    # just above and just below the factor
+    k = ONE_SIDED_FACTOR
+    assert Edge(p, 0.5, 0.01, 0.48, 0.52, 0.0, 0.1 * k * 1.01, 0, 0, 0.1, 0.1).steep_side
+    assert Edge(p, 0.5, 0.01, 0.48, 0.52, 0.0, 0.1 * k * 0.99, 0, 0, 0.1, 0.1).steep_side is None
+    # a side clipped to a bound is not judged; the note says it is the bound
+    e = Edge(p, 0.5, 0.3, 0.05, 1.1, 9.0, 2.0, 0, 0, 0.1, 0.1, clipped_below=True)
     assert e.steep_side == "above"
-    assert e.rise_above > ONE_SIDED_FACTOR * e.quadratic_above
-    assert e.rise_below < e.quadratic_below
-    assert f"2 SE above ({e.above:.4g})" in e.note()
+    assert "(0.05, its bound)" in e.note()
+    # a cost that is not finite 2 SE away is an edge
+    e = Edge(p, 0.5, 0.01, 0.48, 0.52, 0.0, float("nan"), 0, 0, 0.1, 0.1)
+    assert e.steep_side == "above" and "non-finite" in e.note()
