@@ -61,6 +61,7 @@ SUMMARY_COLUMNS = (
     ["subject", "side", "device", "group", "paretic_side", "status"]
     + [c for name, _ in SUMMARY_VALUES for c in (name, f"{name}_se")]
     + [
+        "threshold_edge",
         "n_strides",
         "eps_mean_mm_before",
         "eps_sd_mm_before",
@@ -176,6 +177,16 @@ def fit_subject(trials, spec: CohortSpec) -> dict:
         "converged": bool(res.converged),
         "rounds": int(cal.rounds),
         "notes": list(cal.notes),
+        "edges": [
+            {
+                "owner": e.param.owner,
+                "side": e.param.side,
+                "steep_side": e.steep_side,
+                "rise_below": e.rise_below if np.isfinite(e.rise_below) else None,
+                "rise_above": e.rise_above if np.isfinite(e.rise_above) else None,
+            }
+            for e in cal.edges
+        ],
         "fit_s": fit_s,
         "calibration": calibration.to_json(),
     }
@@ -455,6 +466,12 @@ def summary_frame(out: Path, subjects: list[str], rows: pd.DataFrame) -> pd.Data
                 p = _param_for(rec["params"], kind, s, side, device) if ok else None
                 row[name] = p["value"] if p else np.nan
                 row[f"{name}_se"] = p["se"] if p and p["se"] is not None else np.nan
+            edge = [
+                e["steep_side"]
+                for e in (rec.get("edges", []) if ok else [])
+                if e["owner"] == s and e["side"] in (side, "both") and e["steep_side"]
+            ]
+            row["threshold_edge"] = edge[0] if edge else "none"
             row["n_strides"] = rec["n_strides"].get(side, 0) if ok else 0
             for when in ("before", "after"):
                 e = rec[when].get(side, {}) if ok else {}

@@ -207,6 +207,12 @@ def main(argv=None) -> int:
         f"- thresholds with a standard error (determined by the data): "
         f"{int(legs['stationary_threshold_m_s2_se'].notna().sum())} of {len(legs)} legs; "
         f"median SE {legs['stationary_threshold_m_s2_se'].median():.3g} m/s²",
+        "- thresholds that sit at an edge of the cost (the fit's note; per role, of the "
+        "legs fitted): "
+        + ", ".join(
+            f"{role} {int((g['threshold_edge'] != 'none').sum())} of {len(g)}"
+            for role, g in legs.groupby("role")
+        ),
         f"- mean threshold (m/s²): paretic {hemi['paretic'].mean():.3f}, non-paretic "
         f"{hemi['non-paretic'].mean():.3f}, healthy {healthy.stack().mean():.3f}",
         "",

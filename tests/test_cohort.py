@@ -82,6 +82,13 @@ def test_bad_subject_is_recorded_and_the_others_finish(in_process, study):
     ok = summary[summary["status"] == "ok"]
     assert ok[["stationary_threshold_m_s2", "fs_effective_hz", "scale"]].notna().all().all()
     assert (ok["n_strides"] > 0).all()
+    for _, row in ok.iterrows():  # the edge of a leg's threshold, as its record has it
+        steep = [
+            e["steep_side"]
+            for e in recs[row["subject"]]["edges"]
+            if e["side"] in (row["side"], "both") and e["steep_side"]
+        ]
+        assert row["threshold_edge"] == (steep[0] if steep else "none")
     assert ok["device"].tolist() == [
         f"BR{s[1:]}-{side[0].upper()}" for s, side in zip(ok["subject"], ok["side"], strict=True)
     ]
