@@ -466,12 +466,12 @@ def summary_frame(out: Path, subjects: list[str], rows: pd.DataFrame) -> pd.Data
                 p = _param_for(rec["params"], kind, s, side, device) if ok else None
                 row[name] = p["value"] if p else np.nan
                 row[f"{name}_se"] = p["se"] if p and p["se"] is not None else np.nan
-            edge = [
-                e["steep_side"]
-                for e in (rec.get("edges", []) if ok else [])
-                if e["owner"] == s and e["side"] in (side, "both") and e["steep_side"]
+            judged = [
+                e
+                for e in ((rec.get("edges") or []) if ok else [])
+                if e["owner"] == s and e["side"] in (side, "both")
             ]
-            row["threshold_edge"] = edge[0] if edge else "none"
+            row["threshold_edge"] = (judged[0]["steep_side"] or "none") if judged else "not judged"
             row["n_strides"] = rec["n_strides"].get(side, 0) if ok else 0
             for when in ("before", "after"):
                 e = rec[when].get(side, {}) if ok else {}

@@ -283,7 +283,9 @@ def solve(
     gain = gauss_newton_gain(J, r)
     converged, msg = convergence(ok_all, gain)
     values, se, reasons = _uncertainty(problem, u, r, J)
-    edges = one_sided_edges(problem, np.asarray(u), se, reasons, temperatures[-1], r, J)
+    edges = one_sided_edges(
+        problem, u=np.asarray(u), se=se, reasons=reasons, temperature=temperatures[-1], r=r, J=J
+    )
     n_res = int(np.count_nonzero(r))
     solver_name = name
     return FitResult(
@@ -468,6 +470,7 @@ class Edge:
 
 def one_sided_edges(
     problem: FitProblem,
+    *,
     u,
     se: np.ndarray,
     reasons,

@@ -208,10 +208,14 @@ def main(argv=None) -> int:
         f"{int(legs['stationary_threshold_m_s2_se'].notna().sum())} of {len(legs)} legs; "
         f"median SE {legs['stationary_threshold_m_s2_se'].median():.3g} m/s²",
         "- thresholds that sit at an edge of the cost (the fit's note; per role, of the "
-        "legs fitted): "
-        + ", ".join(
-            f"{role} {int((g['threshold_edge'] != 'none').sum())} of {len(g)}"
-            for role, g in legs.groupby("role")
+        "legs judged, that is with a determined threshold): "
+        + (
+            ", ".join(
+                f"{role} {int(g['threshold_edge'].isin(['above', 'below']).sum())} of "
+                f"{int((g['threshold_edge'] != 'not judged').sum())}"
+                for role, g in legs.groupby("role")
+            )
+            or "no legs fitted"
         ),
         f"- mean threshold (m/s²): paretic {hemi['paretic'].mean():.3f}, non-paretic "
         f"{hemi['non-paretic'].mean():.3f}, healthy {healthy.stack().mean():.3f}",

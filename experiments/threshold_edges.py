@@ -30,8 +30,9 @@ def stance_segments(stance: np.ndarray) -> int:
 
 def edge(recording, params, step: float, up_to: float, rel: float = 0.03) -> float | None:
     """The smallest raise of ``params``' threshold (a multiple of ``step``, at most
-    ``up_to``) at which the runtime takes an extra stance segment or changes a stride
-    length by more than ``rel``; None when no raise up to ``up_to`` does."""
+    ``up_to``) at which the runtime takes an extra stance segment, finds another number of
+    strides, or changes a stride length by more than ``rel``; None when no raise up to
+    ``up_to`` does."""
     from pipeline.process import process_leg
 
     def run(p):
@@ -45,7 +46,7 @@ def edge(recording, params, step: float, up_to: float, rel: float = 0.03) -> flo
         if (
             n > n0
             or lengths.size != l0.size
-            or (l0.size and np.max(np.abs(lengths - l0) / l0) > rel)
+            or (l0.size and np.max(np.abs(lengths - l0) / np.maximum(l0, 1e-6)) > rel)
         ):
             return k * step
     return None
@@ -76,14 +77,13 @@ def main(argv=None) -> None:
     print(
         f"paper preset, seed {args.seed}, {args.mount} mount; fitted on {fit_names} "
         f"(* below), the others held out; edge = first raise of the fitted threshold at "
-        f"which the runtime takes an extra stance segment or changes a stride by > 3 % "
+        f"which the runtime takes an extra stance segment, finds another number of strides "
+        f"or changes a stride by > 3 % "
         f"(grid {args.step:g} m/s^2, up to {args.up_to:g})"
     )
     for e in cal.edges:
-        print(
-            f"  fit: {e.param.owner} {e.param.side}: "
-            + (e.note() if e.steep_side else "no edge within 2 SE")
-        )
+        verdict = e.note() if e.steep_side else f"{e.param.name}: no edge within 2 SE"
+        print(f"  fit: {verdict}")
     nearest = {"fitting": [], "held out": []}
     for subject in sim.study.subjects:
         for side in ("left", "right"):

@@ -372,7 +372,9 @@ def test_a_threshold_at_an_edge_of_the_cost_is_named(mocap_fit):
     assert np.allclose(np.asarray(res.problem.values(np.zeros(n_free))), res.values)
     wide = res.se.copy()
     wide[determined] *= 5.0
-    (w,) = one_sided_edges(res.problem, np.zeros(n_free), wide, res.reasons, res.temperature)
+    (w,) = one_sided_edges(
+        res.problem, u=np.zeros(n_free), se=wide, reasons=res.reasons, temperature=res.temperature
+    )
     assert w.above > 2.5 and not w.clipped_above
     assert w.steep_side == "above"
     assert w.rise_above - w.slope_above > ONE_SIDED_FACTOR * w.curvature_above

@@ -82,13 +82,12 @@ def test_bad_subject_is_recorded_and_the_others_finish(in_process, study):
     ok = summary[summary["status"] == "ok"]
     assert ok[["stationary_threshold_m_s2", "fs_effective_hz", "scale"]].notna().all().all()
     assert (ok["n_strides"] > 0).all()
-    for _, row in ok.iterrows():  # the edge of a leg's threshold, as its record has it
-        steep = [
-            e["steep_side"]
-            for e in recs[row["subject"]]["edges"]
-            if e["side"] in (row["side"], "both") and e["steep_side"]
+    for _, row in summary.iterrows():  # the edge of a leg's threshold, as its record has it
+        judged = [
+            e for e in recs[row["subject"]].get("edges", []) if e["side"] in (row["side"], "both")
         ]
-        assert row["threshold_edge"] == (steep[0] if steep else "none")
+        want = (judged[0]["steep_side"] or "none") if judged else "not judged"
+        assert row["threshold_edge"] == (want if row["status"] == "ok" else "not judged")
     assert ok["device"].tolist() == [
         f"BR{s[1:]}-{side[0].upper()}" for s, side in zip(ok["subject"], ok["side"], strict=True)
     ]
@@ -207,3 +206,25 @@ def test_bad_input_exits_2(tmp_path, capsys):
     )
     assert "unknown objective" in capsys.readouterr().err
     assert not (tmp_path / "o2").exists() and not (tmp_path / "o3").exists()
+
+
+def test_a_record_from_before_the_edge_check_reads_not_judged(in_process, study, tmp_path):
+    """A subject record written before the edge check (no "edges") is summarised as
+    "not judged", never as "none"."""
+    from calib.cohort import _split_manifest, summary_frame
+
+    out = tmp_path / "old"
+    shutil.copytree(in_process, out)
+    rec_path = out / "subjects" / "C001.json"
+    rec = json.loads(rec_path.read_text())
+    assert rec["status"] == "ok" and "edges" in rec
+    del rec["edges"]
+    rec_path.write_text(json.dumps(rec))
+    subjects, _, rows = _split_manifest(study, out)
+    table = summary_frame(out, subjects, rows)
+    assert (table.loc[table["subject"] == "C001", "threshold_edge"] == "not judged").all()
+    new = pd.read_csv(in_process / "summary.csv")
+    others = table["subject"] != "C001"
+    assert table.loc[others, "threshold_edge"].tolist() == (
+        new.loc[new["subject"] != "C001", "threshold_edge"].tolist()
+    )
