@@ -842,8 +842,7 @@ def _threshold_profile(problem, fr, args, target, half=0.1, step=0.0025):
             f"0.02 above {rel[mid + k2]:+.1%}"
         )
     for e in fr.edges:
-        verdict = e.note() if e.steep_side else f"{e.param.name}: no edge within 2 SE"
-        print(f"  {verdict}")
+        print(f"  {e.verdict()}")
 
 
 def _fit_spread(g1, nm, step, budget, seeds=(1, 2, 3, 4)):

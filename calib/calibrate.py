@@ -151,10 +151,13 @@ class Calibrated:
     parity_max_mm: float
     notes: tuple[str, ...]
     spec: CalibrationSpec
-    edges: tuple[Edge, ...] = ()
-    """The cost 2 standard errors either side of each determined threshold, at the last
-    solve's result (:func:`calib.fit.one_sided_edges`; empty where a round kept other
-    values); a note names those at an edge."""
+
+    @property
+    def edges(self) -> tuple[Edge, ...]:
+        """The cost 2 standard errors either side of each determined threshold, at the last
+        solve's result (:func:`calib.fit.one_sided_edges`; empty where a round kept other
+        values); a note names those at an edge."""
+        return self.result.edges
 
 
 def _legs(trials: tuple[Trial, ...]) -> list[LegInput]:
@@ -699,8 +702,7 @@ def _calibrate(trials: tuple[Trial, ...], spec: CalibrationSpec, temps) -> Calib
             parity = float("inf")
     _check_bounds(result, params)
     result = _final_convergence(result)
-    edges = result.edges
-    notes += [e.note() for e in edges if e.steep_side]
+    notes += [e.note() for e in result.edges if e.steep_side]
     return Calibrated(
         result,
         tuple(legs),
@@ -711,7 +713,6 @@ def _calibrate(trials: tuple[Trial, ...], spec: CalibrationSpec, temps) -> Calib
         parity,
         tuple(notes),
         spec,
-        edges,
     )
 
 

@@ -445,6 +445,10 @@ class Edge:
         side = "above" if ratios["above"] >= ratios["below"] else "below"
         return side if ratios[side] > ONE_SIDED_FACTOR else None
 
+    def verdict(self) -> str:
+        """:meth:`note` where the threshold sits at an edge, else a line saying it does not."""
+        return self.note() if self.steep_side else f"{self.param.name}: no edge within 2 SE"
+
     def note(self) -> str:
         side = self.steep_side or "above"
         other = "below" if side == "above" else "above"

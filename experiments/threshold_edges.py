@@ -82,8 +82,7 @@ def main(argv=None) -> None:
         f"(grid {args.step:g} m/s^2, up to {args.up_to:g})"
     )
     for e in cal.edges:
-        verdict = e.note() if e.steep_side else f"{e.param.name}: no edge within 2 SE"
-        print(f"  fit: {verdict}")
+        print(f"  fit: {e.verdict()}")
     nearest = {"fitting": [], "held out": []}
     for subject in sim.study.subjects:
         for side in ("left", "right"):
