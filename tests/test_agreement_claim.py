@@ -1,11 +1,31 @@
-"""The jerkage claim's scoring, and the claim table on a small simulated study."""
+"""The jerkage claim's scoring, and the claim table on a small simulated study
+(``experiments/jerkage_claim.py``)."""
 
 from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from pipeline.agreement.jerkage_claim import Condition, claim_summary, claim_table, score_detections
+
+def _experiment():
+    """The experiment script as a module (``experiments/`` is not a package)."""
+    path = Path(__file__).resolve().parents[1] / "experiments" / "jerkage_claim.py"
+    spec = importlib.util.spec_from_file_location("jerkage_claim", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+_claim = _experiment()
+Condition = _claim.Condition
+claim_summary = _claim.claim_summary
+claim_table = _claim.claim_table
+score_detections = _claim.score_detections
 
 
 def test_scoring_counts_and_timing_by_hand():

@@ -15,11 +15,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline.agreement.evaluate import (
+from pipeline.agreement import (
     LegMatch,
+    contact_index,
     evaluate_study,
     match_contacts,
     match_leg,
+    match_strides,
     write_evaluation,
 )
 from pipeline.agreement.reference import plate_track, reference_strides
@@ -214,8 +216,8 @@ def test_contact_lag_is_measured_against_the_true_contacts(perfect):
         for m in ms.values():
             # the IMU contacts are the true ones (to a sample): the lag is how far the
             # end-of-swing event precedes the heel strike
-            assert m.contact_lag_s.size >= 2
-            assert 0.0 < np.mean(m.contact_lag_s) < 0.15
+            assert m.info.contact_lag_s.size >= 2
+            assert 0.0 < np.mean(m.info.contact_lag_s) < 0.15
 
 
 def test_contacts_table_reports_imu_against_mocap_timing(ev):
@@ -263,7 +265,7 @@ def test_missing_offset_is_estimated_and_said(hemi):
     t = _with_links(st.trial, offset_s=0.0, offset_given=False)
     m = match_leg(t, legs["left"])
     assert m.clock.offset_s == pytest.approx(st.truth.mocap_offset_s, abs=0.01)
-    assert any("no mocap_offset_s" in n for n in m.notes)
+    assert any("no mocap_offset_s" in n for n in m.info.notes)
 
 
 def test_wrong_offset_is_refused(hemi):
@@ -291,7 +293,7 @@ def test_partial_overlap_is_handled_and_reported(hemi):
     cut = match_leg(
         _with_mocap(st.trial, frames=slice(0, int(0.55 * n))), legs["left"], clock="leg"
     )
-    assert cut.coverage < 0.7 and any("partial overlap" in x for x in cut.notes)
+    assert cut.info.coverage < 0.7 and any("partial overlap" in x for x in cut.info.notes)
     assert 0 < cut.captured.sum() < full.captured.sum()
     assert not (cut.captured & ~full.captured).any()
     both = cut.captured
@@ -330,6 +332,66 @@ def test_match_contacts_is_one_to_one_and_nearest_first():
     b = np.array([1.03, 2.15, 3.0])
     m = match_contacts(a, b, 0.2)
     assert m.tolist() == [-1, 0, 1, -1]
+
+
+def test_match_strides_in_closed_form():
+    # contacts 1 s apart, events some 40 ms before them (the end-of-swing lag); contact 2
+    # has no event within the tolerance, a new run of frames starts at event 5, and
+    # event 7 (unmatched) lies between contacts 6 and 7
+    contact_t = np.array([0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0])
+    event_t = np.array([-0.04, 0.97, 2.5, 2.96, 3.95, 4.96, 6.0, 6.5, 6.98])
+    event_run = np.array([0, 0, 0, 0, 0, 1, 1, 1, 1])
+    start, end = np.arange(7), np.arange(1, 8)
+    se = match_strides(contact_t, start, end, event_t, event_run, tolerance_s=0.2)
+    assert se.contact_event.tolist() == [0, 1, -1, 3, 4, 5, 6, 8]
+    np.testing.assert_array_equal(
+        se.contact_event_s, [-0.04, 0.97, np.nan, 2.96, 3.95, 4.96, 6.0, 6.98]
+    )
+    assert se.start_event.tolist() == [0, 1, -1, 3, 4, 5, 6]
+    assert se.end_event.tolist() == [1, -1, 3, 4, 5, 6, 8]
+    # one mocap stride: both ends matched, to successive events (stride 6 skips event
+    # 7), of one run (stride 4 crosses into run 1)
+    assert se.successive.tolist() == [True, False, False, True, False, True, False]
+    np.testing.assert_allclose(
+        se.mocap_duration_s, [1.01, np.nan, np.nan, 0.99, np.nan, 1.04, np.nan], atol=1e-12
+    )
+    np.testing.assert_array_equal(se.event_start_s, [-0.04, 0.97, np.nan, 2.96, 3.95, 4.96, 6.0])
+    np.testing.assert_array_equal(se.event_end_s, [0.97, np.nan, 2.96, 3.95, 4.96, 6.0, 6.98])
+    # a stride end that is not a contact matches nothing
+    start[0] = -1
+    se = match_strides(contact_t, start, end, event_t, event_run, tolerance_s=0.2)
+    assert se.start_event[0] == -1 and not se.successive[0]
+    assert np.isnan(se.event_start_s[0]) and np.isnan(se.mocap_duration_s[0])
+    # no events, no contacts
+    se = match_strides(contact_t, start, end, np.zeros(0), np.zeros(0, int))
+    assert (se.contact_event == -1).all() and np.isnan(se.mocap_duration_s).all()
+    se = match_strides(np.zeros(0), np.zeros(0, int), np.zeros(0, int), event_t, event_run)
+    assert se.mocap_duration_s.shape == (0,) and se.contact_event.shape == (0,)
+
+
+def test_contact_index_finds_the_strides_ends_among_the_contacts():
+    idx = contact_index(np.array([10, 250, 515, 780]), np.array([250, 10, 600, 780]))
+    assert idx.tolist() == [1, 0, -1, 3]
+    assert contact_index(np.zeros(0, int), np.array([5])).tolist() == [-1]
+
+
+def test_match_leg_is_match_strides_on_its_contacts(perfect):
+    n_durations = 0
+    for _, ms in perfect:
+        for m in ms.values():
+            c = m.info.contact_i
+            se = match_strides(
+                m.info.contact_t_s,
+                contact_index(c, m.i_start),
+                contact_index(c, m.i_end),
+                m.info.events.times_s,
+                m.info.events.run,
+            )
+            np.testing.assert_array_equal(se.mocap_duration_s, m.mocap_duration_s)
+            np.testing.assert_array_equal(se.event_start_s, m.event_start_s)
+            np.testing.assert_array_equal(se.contact_event_s, m.info.contact_event_s)
+            n_durations += int(np.isfinite(m.mocap_duration_s).sum())
+    assert n_durations >= 15
 
 
 def test_command_writes_the_tables_and_figures(sim, tmp_path):

@@ -67,7 +67,7 @@ def run(args) -> int:
 
     import pandas as pd
 
-    from pipeline.agreement.evaluate import evaluate_study, write_evaluation
+    from pipeline.agreement import evaluate_study, write_evaluation
     from pipeline.agreement.stats import AGREEMENT_COLUMNS
     from pipeline.calibration import read_calibration
     from pipeline.errors import InputError

@@ -7,10 +7,13 @@
 - :func:`plot_trajectories`: the leg's path from the IMU and from the mocap, stars at the
   IMU's contacts, triangles at the mocap's own events (Fig. 4);
 - the acceleration and jerkage with the detected peaks (Fig. 5) is
-  :func:`pipeline.plots.plot_jerkage`.
+  :func:`pipeline.plots.plot_jerkage`;
+- :func:`figure_plan`: which of them an evaluation writes, under which file names.
 """
 
 from __future__ import annotations
+
+from typing import TYPE_CHECKING
 
 import matplotlib
 
@@ -18,9 +21,14 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from ..plots import plot_jerkage  # noqa: E402
+from .reference import plate_track, sample_track  # noqa: E402
 from .stats import LOA_Z, agreement  # noqa: E402
 
-__all__ = ["plot_agreement", "plot_trajectories"]
+if TYPE_CHECKING:
+    from .evaluate import Evaluation
+
+__all__ = ["plot_agreement", "plot_trajectories", "figure_plan"]
 
 _COLOURS = {"left": "tab:blue", "right": "tab:red"}
 
@@ -169,3 +177,82 @@ def _along_x(p: np.ndarray, contacts: np.ndarray) -> np.ndarray:
     out[:, 0] = c * p[:, 0] + s * p[:, 1]
     out[:, 1] = -s * p[:, 0] + c * p[:, 1]
     return out
+
+
+def figure_plan(ev: Evaluation, figures: str) -> list:
+    """The figures of an evaluation, to be drawn when written.
+
+    Parameters
+    ----------
+    ev:
+        The evaluation (:func:`pipeline.agreement.evaluate.evaluate_study`).
+    figures:
+        ``"first"`` (per subject: the agreement figure, and the trajectory and jerkage
+        figures of its first trial), ``"all"`` (those of every trial) or ``"none"``.
+
+    Returns
+    -------
+    ``[(file name, () -> Figure)]``, in the order they are written.
+    """
+    if figures == "none":
+        return []
+    plan = []
+    imu_col = "length_m" if ev.length == "3d" else "length_horizontal_m"
+    inc = ev.strides[ev.strides["included"]]
+    subjects = list(dict.fromkeys(m.subject for m in ev.matches))
+    runs = {(r.trial.subject, r.trial.trial): r for r in ev.runs}
+    for subject in subjects:
+        d = inc[inc["subject"] == subject]
+
+        def agree(d=d, subject=subject):
+            return plot_agreement(
+                d[imu_col].to_numpy(float),
+                d["ref_length_m"].to_numpy(float),
+                d["side"].to_numpy(),
+                f"{subject}: stride length, IMU against mocap ({len(d)} strides)",
+                ev.length,
+            )
+
+        plan.append((f"{_safe(subject)}_agreement.png", agree))
+        legs = [m for m in ev.matches if m.subject == subject]
+        if figures == "first":
+            first = legs[0].trial if legs else None
+            legs = [m for m in legs if m.trial == first]
+        for m in legs:
+            run = runs[(m.subject, m.trial)]
+            leg = run.legs[m.side]
+            stem = f"{_safe(m.subject)}_{_safe(m.trial)}_{m.side}"
+
+            def traj(m=m, run=run, leg=leg, stem=stem):
+                t = run.trial
+                track = plate_track(t.mocap, t.mocap_links[m.side].markers)
+                at_c, _ = sample_track(track, m.info.contact_t_s)
+                at_e, _ = sample_track(track, m.info.events.times_s)
+                return plot_trajectories(
+                    leg.result.position_m,
+                    leg.result.contacts,
+                    track.position_m,
+                    at_c,
+                    at_e,
+                    up_axis=track.up_axis,
+                    title=f"{stem}: trajectory",
+                )
+
+            def jerk(leg=leg, stem=stem):
+                r = leg.result
+                return plot_jerkage(
+                    leg.recording.acc_m_s2,
+                    r.feature,
+                    r.contacts,
+                    leg.fs_hz,
+                    r.stance,
+                    f"{stem}: acceleration and jerkage",
+                )
+
+            plan.append((f"{stem}_trajectory.png", traj))
+            plan.append((f"{stem}_jerkage.png", jerk))
+    return plan
+
+
+def _safe(name: str) -> str:
+    return "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in str(name)) or "_"

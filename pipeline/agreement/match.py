@@ -1,0 +1,616 @@
+"""IMU strides against the mocap, one leg of one trial: reference lengths and mocap events.
+
+For one leg of one trial (:func:`match_leg`):
+
+1. the plate's reference point (:func:`pipeline.agreement.reference.plate_track`);
+2. the IMU's samples on the mocap clock, ``t = offset_s + i / fs_hz``
+   (:class:`pipeline.agreement.clock.ClockMap`). The offset comes from the manifest,
+   or from cross-correlation (``offset="xcorr"``, or when the manifest gives none). The
+   rate is the leg's (the rate it was processed with) or the rate that best aligns the
+   IMU's angular rate with the plate's. With ``clock="auto"`` (the default), the
+   alignment rate is used when the leg ran on its nominal rate. A wrong rate
+   stretches the mapping: at a 0.4 % rate error, each stride's reference is read over a
+   window 4 ms too long or short, which moves it by 0.4 % of its length, half the
+   IMU's own error from that rate. That would make the reference follow the device
+   error it is meant to measure. A calibrated rate, a rate from time stamps or an
+   ``--fs`` is used as given;
+3. reference stride lengths: the reference point at the mapped instants of the IMU
+   stride's two initial contacts. The distance between them is taken in 3D and in the
+   plane orthogonal to the mocap's up axis. Only strides captured in full by both
+   systems count (both ends and every frame between them valid in the mocap, no
+   excluded gap), and only those the runtime did not flag (``included``);
+4. mocap gait events from the plate alone (:mod:`pipeline.agreement.mocap_events`). Each
+   IMU contact, mapped onto the mocap clock, is matched to the nearest event within
+   ``tolerance_s`` (one to one, :func:`match_contacts`). A stride whose two contacts
+   match two successive events of one run of frames gets the mocap's duration between
+   them (:func:`match_strides`). A calibration compares that duration with the IMU's
+   own duration, ``(i_end - i_start) / fs``, to find the effective rate without
+   circularity.
+
+Checks on the way (:class:`pipeline.errors.InputError`, one line naming file, trial,
+leg and the fix): a plate marker with no data in the whole trial; mocap and IMU that
+do not overlap in time; a manifest offset that the cross-correlation clearly refutes
+(off by more than ``OFFSET_CHECK_S``); IMU and reference stride lengths of different
+scale (a median ratio outside 1/10 to 10: the mocap's units are wrong).
+Partial overlap is not an error: the strides outside are left out, and a note says
+how much of the IMU recording the mocap covers.
+
+Steps 3 and 4 on arrays alone, without the runtime's types: :func:`reference_strides
+<pipeline.agreement.reference.reference_strides>` on the contacts' mocap times, and
+:func:`contact_index` with :func:`match_strides` for the events.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from ..errors import InputError
+from ..study import LegRun, TrialRun
+from ..types import Trial
+from .clock import ClockMap, Sync, cross_correlate
+from .mocap_events import MocapEvents, mocap_contacts
+from .reference import (
+    FILLED,
+    MAX_GAP_S,
+    REBUILT,
+    SEEN,
+    PlateTrack,
+    plate_track,
+    reference_strides,
+)
+
+__all__ = [
+    "LegMatch",
+    "MatchInfo",
+    "StrideEvents",
+    "match_leg",
+    "match_trial",
+    "match_contacts",
+    "match_strides",
+    "contact_index",
+    "OFFSET_MODES",
+    "CLOCK_MODES",
+    "MATCH_TOLERANCE_S",
+    "OFFSET_CHECK_S",
+]
+
+OFFSET_MODES = ("manifest", "xcorr")
+CLOCK_MODES = ("auto", "leg", "xcorr")
+#: An IMU contact and a mocap event within this are the same contact: under half of
+#: the shortest plausible stride (0.5 s between contacts of one leg), well above the
+#: lag of the end-of-swing event (some 40-70 ms) plus any residual clock error.
+MATCH_TOLERANCE_S = 0.2
+#: A manifest offset further than this from a clear cross-correlation estimate is
+#: refused (a tenth of a stride; a lab's synchronisation is good to a frame or two).
+OFFSET_CHECK_S = 0.1
+#: IMU and reference stride lengths whose median ratio is outside this band are not
+#: the same quantity: a unit slip is a factor of 10 (cm), 1000 (mm) or 0.3048 (ft)
+#: squared away; a badly processed leg can under-read by half, which is a result to
+#: report, not bad input.
+_SCALE_BAND = (0.1, 10.0)
+
+
+class MatchInfo(NamedTuple):
+    """How a leg was matched: its contacts against the mocap's events, the mocap's state.
+
+    Diagnostics of :class:`LegMatch` (``contacts.csv``, the figures, the notes); nothing
+    a calibration consumes.
+
+    Attributes
+    ----------
+    contact_i:
+        ``(c,)`` sample index of each of the runtime's initial contacts.
+    contact_t_s:
+        ``(c,)`` its mocap-clock time.
+    contact_event_s:
+        ``(c,)`` the matched mocap event (NaN when none within the tolerance).
+    events:
+        The mocap events of the leg.
+    frames_seen, frames_rebuilt, frames_filled:
+        Frames of the plate with all markers, rebuilt from three, gap-filled.
+    long_gaps_s:
+        Interior gaps excluded (mocap clock, s).
+    coverage:
+        Fraction of the IMU recording's time span that the mocap recording covers.
+    notes:
+        What was handled on the way (partial overlap, estimated offset, ...).
+    """
+
+    contact_i: np.ndarray
+    contact_t_s: np.ndarray
+    contact_event_s: np.ndarray
+    events: MocapEvents
+    frames_seen: int
+    frames_rebuilt: int
+    frames_filled: int
+    long_gaps_s: tuple[tuple[float, float], ...]
+    coverage: float
+    notes: tuple[str, ...]
+
+    @property
+    def contact_lag_s(self) -> np.ndarray:
+        """``(m,)`` IMU contact minus its matched mocap event, matched contacts only."""
+        ok = np.isfinite(self.contact_event_s)
+        return self.contact_t_s[ok] - self.contact_event_s[ok]
+
+
+@dataclass(frozen=True)
+class LegMatch:
+    """One leg of one trial: its IMU strides beside the mocap.
+
+    Per IMU stride (``(n,)`` arrays, in the order of the runtime's strides):
+
+    Attributes
+    ----------
+    subject, trial, side, group, device:
+        Whose leg.
+    stride:
+        Stride number within the leg and trial (0-based, as ``strides.csv``).
+    i_start, i_end:
+        Sample indices of the stride's initial contacts in the leg's recording.
+    imu_length_m, imu_length_horizontal_m:
+        The runtime's stride lengths.
+    imu_duration_s:
+        ``(i_end - i_start) / fs_used_hz``: the duration on the IMU's clock at the rate
+        the leg was processed with.
+    t_start_s, t_end_s:
+        The contacts on the mocap clock.
+    ref_length_m, ref_length_horizontal_m:
+        Reference lengths (NaN where the stride is not captured in full).
+    captured:
+        Captured in full by the mocap (both ends valid, no missing frame between).
+    trusted:
+        The runtime did not flag it.
+    flags:
+        The runtime's flags.
+    mocap_duration_s:
+        Duration between the mocap events matched to its two contacts when they are
+        successive events of one run of frames, else NaN.
+    event_start_s, event_end_s:
+        Those events (NaN when unmatched).
+    ref_events_length_m, ref_events_length_horizontal_m:
+        A reference independent of the IMU's timing: the reference point's displacement
+        between those two mocap events (NaN unless the stride has a mocap duration and
+        is captured in full).
+
+    And:
+
+    clock:
+        The mapping used.
+    sync:
+        The cross-correlation estimate behind it (or behind the offset check), if any.
+    fs_used_hz, fs_source:
+        The rate the leg was processed with and where it came from.
+    info:
+        The diagnostics (:class:`MatchInfo`): contacts against events, the plate's
+        frames, coverage, notes.
+    """
+
+    subject: str
+    trial: str
+    side: str
+    group: str
+    device: str
+    stride: np.ndarray
+    i_start: np.ndarray
+    i_end: np.ndarray
+    imu_length_m: np.ndarray
+    imu_length_horizontal_m: np.ndarray
+    imu_duration_s: np.ndarray
+    t_start_s: np.ndarray
+    t_end_s: np.ndarray
+    ref_length_m: np.ndarray
+    ref_length_horizontal_m: np.ndarray
+    captured: np.ndarray
+    trusted: np.ndarray
+    flags: tuple[str, ...]
+    mocap_duration_s: np.ndarray
+    event_start_s: np.ndarray
+    event_end_s: np.ndarray
+    ref_events_length_m: np.ndarray
+    ref_events_length_horizontal_m: np.ndarray
+    clock: ClockMap
+    sync: Sync | None
+    fs_used_hz: float
+    fs_source: str
+    info: MatchInfo
+
+    @property
+    def n(self) -> int:
+        return int(self.stride.size)
+
+    @property
+    def included(self) -> np.ndarray:
+        """Counts in the agreement table: captured in full and not flagged."""
+        return self.captured & self.trusted
+
+    def lengths(self, length: str = "horizontal") -> tuple[np.ndarray, np.ndarray]:
+        """``(imu_m, ref_m)`` on the chosen length (``"horizontal"`` or ``"3d"``)."""
+        if length == "3d":
+            return self.imu_length_m, self.ref_length_m
+        return self.imu_length_horizontal_m, self.ref_length_horizontal_m
+
+
+def match_contacts(a_s: np.ndarray, b_s: np.ndarray, tolerance_s: float) -> np.ndarray:
+    """One-to-one nearest matching of times ``a_s`` to times ``b_s``.
+
+    Returns
+    -------
+    ``(len(a_s),)`` int64: the index into ``b_s`` of each ``a``'s match, ``-1`` for none.
+    Pairs are taken closest first, each time used once, none further than
+    ``tolerance_s``.
+    """
+    a = np.asarray(a_s, dtype=np.float64)
+    b = np.asarray(b_s, dtype=np.float64)
+    out = np.full(a.size, -1, dtype=np.int64)
+    if a.size == 0 or b.size == 0:
+        return out
+    d = np.abs(a[:, None] - b[None, :])
+    ia, ib = np.nonzero(d <= tolerance_s)
+    order = np.argsort(d[ia, ib], kind="stable")
+    used_b = np.zeros(b.size, dtype=bool)
+    for k in order:
+        i, j = ia[k], ib[k]
+        if out[i] < 0 and not used_b[j]:
+            out[i] = j
+            used_b[j] = True
+    return out
+
+
+def contact_index(contact_i: np.ndarray, i: np.ndarray) -> np.ndarray:
+    """Where each sample index ``i`` lies among a leg's contacts.
+
+    Parameters
+    ----------
+    contact_i:
+        ``(c,)`` sample indices of the leg's initial contacts.
+    i:
+        ``(n,)`` sample indices, e.g. the strides' ``i_start`` or ``i_end``.
+
+    Returns
+    -------
+    ``(n,)`` int64: the position in ``contact_i`` of each ``i``, ``-1`` where ``i`` is
+    not a contact.
+    """
+    pos = {int(c): k for k, c in enumerate(np.asarray(contact_i, dtype=np.int64))}
+    return np.array([pos.get(int(x), -1) for x in np.asarray(i)], dtype=np.int64)
+
+
+class StrideEvents(NamedTuple):
+    """Mocap events matched to one leg's IMU contacts and strides (:func:`match_strides`).
+
+    Attributes
+    ----------
+    contact_event:
+        ``(c,)`` int64: the event matched to each contact (an index into the events),
+        ``-1`` for none.
+    contact_event_s:
+        ``(c,)`` that event's time (s, mocap clock), NaN for none.
+    start_event, end_event:
+        ``(n,)`` int64: the events matched to each stride's first and second contact,
+        ``-1`` for none.
+    successive:
+        ``(n,)`` bool: both matched, to successive events of one run of frames.
+    event_start_s, event_end_s:
+        ``(n,)`` those events' times (s, mocap clock), NaN for none.
+    mocap_duration_s:
+        ``(n,)`` the mocap's stride duration, ``event_end_s - event_start_s`` where
+        ``successive``, else NaN.
+    """
+
+    contact_event: np.ndarray
+    contact_event_s: np.ndarray
+    start_event: np.ndarray
+    end_event: np.ndarray
+    successive: np.ndarray
+    event_start_s: np.ndarray
+    event_end_s: np.ndarray
+    mocap_duration_s: np.ndarray
+
+
+def match_strides(
+    contact_t_s: np.ndarray,
+    start_contact: np.ndarray,
+    end_contact: np.ndarray,
+    event_t_s: np.ndarray,
+    event_run: np.ndarray,
+    tolerance_s: float = MATCH_TOLERANCE_S,
+) -> StrideEvents:
+    """Match a leg's IMU contacts to its mocap events, and its strides to mocap strides.
+
+    Arrays only: what :func:`match_leg` does after it has mapped the IMU's contacts onto
+    the mocap clock and found the mocap's events, for callers that hold neither a trial
+    nor a runtime result (a calibration's candidate values).
+
+    Parameters
+    ----------
+    contact_t_s:
+        ``(c,)`` the IMU's initial contacts on the mocap clock (s).
+    start_contact, end_contact:
+        ``(n,)`` int: each stride's two contacts as positions in ``contact_t_s``, ``-1``
+        where a stride's end is not among them (:func:`contact_index`). For strides
+        between successive contacts, ``arange(c - 1)`` and ``arange(1, c)``.
+    event_t_s:
+        ``(e,)`` the mocap's events (s, mocap clock), increasing
+        (:attr:`MocapEvents.times_s <pipeline.agreement.mocap_events.MocapEvents>`).
+    event_run:
+        ``(e,)`` int: the run of valid mocap frames each event lies in
+        (:attr:`MocapEvents.run <pipeline.agreement.mocap_events.MocapEvents>`).
+    tolerance_s:
+        Largest distance between a contact and its event (s).
+
+    Returns
+    -------
+    StrideEvents
+        Contacts are matched one to one, closest pairs first (:func:`match_contacts`); a
+        stride has a mocap duration where its two contacts match successive events of
+        one run.
+    """
+    tc = np.asarray(contact_t_s, dtype=np.float64)
+    ks = np.asarray(start_contact, dtype=np.int64)
+    ke = np.asarray(end_contact, dtype=np.int64)
+    et = np.asarray(event_t_s, dtype=np.float64)
+    er = np.asarray(event_run)
+    n_events = et.size
+    m = match_contacts(tc, et, tolerance_s)
+    ev = np.where(m >= 0, et[np.maximum(m, 0)] if n_events else np.nan, np.nan)
+    es = np.where(ks >= 0, m[np.maximum(ks, 0)] if tc.size else -1, -1)
+    ee = np.where(ke >= 0, m[np.maximum(ke, 0)] if tc.size else -1, -1)
+    succ = (es >= 0) & (ee == es + 1)
+    if n_events:
+        succ &= er[np.maximum(es, 0)] == er[np.maximum(ee, 0)]
+        ev_s = np.where(es >= 0, et[np.maximum(es, 0)], np.nan)
+        ev_e = np.where(ee >= 0, et[np.maximum(ee, 0)], np.nan)
+    else:
+        ev_s = ev_e = np.full(ks.size, np.nan)
+    dur = np.where(succ, ev_e - ev_s, np.nan)
+    return StrideEvents(m, ev, es, ee, succ, ev_s, ev_e, dur)
+
+
+def _where(trial: Trial, side: str) -> str:
+    return f"trial {trial.subject}/{trial.trial} {side}"
+
+
+def _leg_clock(
+    trial: Trial, run: LegRun, track: PlateTrack, *, offset: str, clock: str, check_offset: bool
+) -> tuple[ClockMap, Sync | None, list[str]]:
+    side = run.recording.side
+    link = trial.mocap_links[side]
+    gyr = run.recording.gyr_rad_s
+    fs = run.fs_hz
+    src = trial.mocap.source or "mocap"
+    ctx = f"'{src}' ({_where(trial, side)})"
+    notes: list[str] = []
+    fit_rate = clock == "xcorr" or (clock == "auto" and run.fs_source == "nominal")
+    if offset == "xcorr" or not link.offset_given:
+        if offset == "manifest":
+            notes.append(
+                "the manifest gives no mocap_offset_s: offset estimated by cross-correlation"
+            )
+        sync = cross_correlate(gyr, fs, track, fit_rate=fit_rate)
+        if sync is None:
+            raise InputError(
+                f"{ctx}: cannot estimate the IMU-mocap offset: too little of the plate is seen"
+                " (or it overlaps too little with the IMU); give mocap_offset_s in the manifest"
+            )
+        if not sync.clear:
+            notes.append(
+                f"cross-correlation offset is not clear-cut (r {sync.peak:.3f}, next"
+                f" best {sync.runner_up:.3f} at least 0.3 s away)"
+            )
+        return (
+            ClockMap(
+                sync.offset_s,
+                sync.fs_hz if fit_rate else fs,
+                "xcorr",
+                "xcorr" if fit_rate else "leg",
+            ),
+            sync,
+            notes,
+        )
+    off = float(link.offset_s)
+    sync = None
+    if check_offset:
+        glob = cross_correlate(gyr, fs, track, fit_rate=True)
+        if glob is not None and glob.clear and abs(glob.offset_s - off) > OFFSET_CHECK_S:
+            local = cross_correlate(gyr, fs, track, fixed_offset_s=off)
+            if local is None or (1.0 - local.peak) > 2.0 * (1.0 - glob.peak):
+                raise InputError(
+                    f"{ctx}: mocap_offset_s {off:g} s looks wrong: cross-correlating the IMU's"
+                    f" angular rate with the plate's puts the IMU's first sample at"
+                    f" {glob.offset_s:.3f} s on the mocap clock (r {glob.peak:.3f} there,"
+                    f" {'none' if local is None else f'{local.peak:.3f}'} at the manifest's);"
+                    " fix mocap_offset_s in the manifest or run with --offset xcorr"
+                )
+        sync = glob
+    if fit_rate:
+        rate = cross_correlate(gyr, fs, track, fixed_offset_s=off)
+        if rate is not None and rate.peak >= 0.7:
+            return ClockMap(off, rate.fs_hz, "manifest", "xcorr"), rate, notes
+        notes.append(
+            "the clock rate could not be aligned on the mocap (weak correlation):"
+            " the leg's own rate maps its samples"
+        )
+    return ClockMap(off, fs, "manifest", "leg"), sync, notes
+
+
+def match_leg(
+    trial: Trial,
+    run: LegRun,
+    *,
+    offset: str = "manifest",
+    clock: str = "auto",
+    max_gap_s: float = MAX_GAP_S,
+    tolerance_s: float = MATCH_TOLERANCE_S,
+    check_offset: bool = True,
+) -> LegMatch:
+    """One leg's IMU strides with their reference lengths and mocap durations.
+
+    This is the function a calibration calls: for each stride of ``run`` (the runtime's
+    result for the leg) the reference length from the mocap, whether it counts, and the
+    duration between the matched mocap events (see the module).
+
+    Parameters
+    ----------
+    trial:
+        The trial, with its mocap and the leg's :class:`~pipeline.types.MocapLink`.
+    run:
+        The leg's :class:`~pipeline.study.LegRun` (``process_trial(trial).legs[side]``).
+    offset:
+        ``"manifest"`` (default; estimated when the manifest gives none) or ``"xcorr"``.
+    clock:
+        ``"auto"`` (default), ``"leg"`` or ``"xcorr"``: the rate that maps IMU samples
+        onto the mocap clock (see the module).
+    max_gap_s:
+        Mocap gaps up to this long are filled, longer ones excluded.
+    tolerance_s:
+        Largest distance between an IMU contact and its mocap event.
+    check_offset:
+        Refuse a manifest offset that the cross-correlation clearly refutes.
+
+    Raises
+    ------
+    InputError
+        No mocap for the leg, a marker with no data, no overlap in time, a wrong offset,
+        or IMU and reference lengths of different scale.
+    """
+    if offset not in OFFSET_MODES:
+        raise InputError(f"--offset must be one of {', '.join(OFFSET_MODES)}, got {offset!r}")
+    if clock not in CLOCK_MODES:
+        raise InputError(f"--clock must be one of {', '.join(CLOCK_MODES)}, got {clock!r}")
+    rec = run.recording
+    side = rec.side
+    where = _where(trial, side)
+    if trial.mocap is None or side not in trial.mocap_links:
+        raise InputError(
+            f"{where}: no mocap for this leg; give mocap_path and mocap_markers in the manifest"
+        )
+    link = trial.mocap_links[side]
+    track = plate_track(trial.mocap, link.markers, max_gap_s=max_gap_s, where=where)
+    src = trial.mocap.source or "mocap"
+    ctx = f"'{src}' ({where})"
+    # overlap in time, on the manifest's offset when there is one
+    t_m0, t_m1 = float(track.time_s[0]), float(track.time_s[-1])
+    n = rec.n_samples
+    notes: list[str] = []
+    if link.offset_given and offset == "manifest":
+        a, b = link.offset_s, link.offset_s + (n - 1) / run.fs_hz
+        if b < t_m0 or a > t_m1:
+            raise InputError(
+                f"{ctx}: mocap ({t_m0:.2f} to {t_m1:.2f} s) and IMU ({a:.2f} to {b:.2f} s on the"
+                f" mocap clock, with mocap_offset_s {link.offset_s:g}) do not overlap in time;"
+                " check mocap_offset_s and that the mocap file is this trial's"
+            )
+    cm, sync, clock_notes = _leg_clock(
+        trial, run, track, offset=offset, clock=clock, check_offset=check_offset
+    )
+    notes += clock_notes
+    a, b = cm.to_mocap(0), cm.to_mocap(n - 1)
+    coverage = max(0.0, min(b, t_m1) - max(a, t_m0)) / max(b - a, 1e-9)
+    if coverage <= 0:
+        raise InputError(
+            f"{ctx}: mocap ({t_m0:.2f} to {t_m1:.2f} s) and IMU ({a:.2f} to {b:.2f} s on the"
+            " mocap clock) do not overlap in time; check mocap_offset_s and the mocap file"
+        )
+    if coverage < 0.999:
+        notes.append(
+            f"partial overlap: the mocap recording covers {100 * coverage:.0f} % of the"
+            f" IMU's (mocap {t_m0:.2f}-{t_m1:.2f} s, IMU {a:.2f}-{b:.2f} s); strides"
+            " outside it are excluded"
+        )
+    inside = (track.time_s >= a) & (track.time_s <= b)
+    if not (track.valid & inside).any():
+        notes.append("the plate is never seen while the IMU records: no stride is captured")
+    if track.long_gaps:
+        spans = ", ".join(f"{x:.2f}-{y:.2f} s" for x, y in track.long_gap_times_s())
+        notes.append(f"mocap gaps over {max_gap_s:g} s excluded: {spans}")
+
+    s = run.result.strides
+    t0 = cm.to_mocap(s.i_start)
+    t1 = cm.to_mocap(s.i_end)
+    ref3, refh, cap = reference_strides(track, t0, t1)
+    trusted = s.trusted
+
+    ok = cap & trusted & (refh > 0.05)
+    if ok.sum() >= 2:
+        ratio = float(np.median(s.length_horizontal_m[ok] / refh[ok]))
+        if not (_SCALE_BAND[0] <= ratio <= _SCALE_BAND[1]):
+            raise InputError(
+                f"{ctx}: IMU and mocap stride lengths differ by a factor of {ratio:.3g} (median"
+                f" over {int(ok.sum())} strides): not the same quantity; check the mocap's units"
+                " (mm or m in its column names) and the leg's mocap_markers"
+            )
+
+    events = mocap_contacts(track)
+    notes += list(events.notes)
+    c = np.asarray(run.result.contacts, dtype=np.int64)
+    tc = cm.to_mocap(c)
+    se = match_strides(
+        tc,
+        contact_index(c, s.i_start),
+        contact_index(c, s.i_end),
+        events.times_s,
+        events.run,
+        tolerance_s,
+    )
+    succ = se.successive
+    rev3, revh, okq = reference_strides(
+        track, np.where(succ, se.event_start_s, t_m0), np.where(succ, se.event_end_s, t_m0)
+    )
+    okq &= succ & cap
+    rev3, revh = np.where(okq, rev3, np.nan), np.where(okq, revh, np.nan)
+
+    return LegMatch(
+        subject=trial.subject,
+        trial=trial.trial,
+        side=side,
+        group=trial.group,
+        device=rec.device,
+        stride=np.arange(s.n),
+        i_start=np.asarray(s.i_start, dtype=np.int64),
+        i_end=np.asarray(s.i_end, dtype=np.int64),
+        imu_length_m=np.asarray(s.length_m, dtype=np.float64),
+        imu_length_horizontal_m=np.asarray(s.length_horizontal_m, dtype=np.float64),
+        imu_duration_s=(s.i_end - s.i_start) / run.fs_hz,
+        t_start_s=t0,
+        t_end_s=t1,
+        ref_length_m=ref3,
+        ref_length_horizontal_m=refh,
+        captured=cap,
+        trusted=trusted,
+        flags=tuple(s.flags),
+        mocap_duration_s=se.mocap_duration_s,
+        event_start_s=se.event_start_s,
+        event_end_s=se.event_end_s,
+        ref_events_length_m=rev3,
+        ref_events_length_horizontal_m=revh,
+        clock=cm,
+        sync=sync,
+        fs_used_hz=run.fs_hz,
+        fs_source=run.fs_source,
+        info=MatchInfo(
+            contact_i=c,
+            contact_t_s=tc,
+            contact_event_s=se.contact_event_s,
+            events=events,
+            frames_seen=track.count(SEEN),
+            frames_rebuilt=track.count(REBUILT),
+            frames_filled=track.count(FILLED),
+            long_gaps_s=track.long_gap_times_s(),
+            coverage=float(coverage),
+            notes=tuple(notes),
+        ),
+    )
+
+
+def match_trial(trial_run: TrialRun, **kwargs) -> dict[str, LegMatch]:
+    """:func:`match_leg` for every leg of a processed trial that has mocap."""
+    t = trial_run.trial
+    return {
+        side: match_leg(t, leg, **kwargs)
+        for side, leg in trial_run.legs.items()
+        if t.mocap is not None and side in t.mocap_links
+    }
