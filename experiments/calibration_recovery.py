@@ -35,7 +35,7 @@ def main(argv=None) -> None:
 
     from calib.calibrate import CalibrationSpec, calibrate, to_calibration
     from calib.report import print_fit
-    from pipeline.agreement.evaluate import evaluate_study
+    from pipeline.agreement import evaluate_study
     from pipeline.params import LegParams
     from pipeline.sim import simulate_study
     from pipeline.types import Study

@@ -16,7 +16,7 @@ marker data of a strapped plate does not. The crossing comes a few tens of milli
 before the heel strike, at a lag that is consistent from stride to stride. The
 durations between crossings are therefore stride durations on the mocap clock, which is
 what a rate calibration needs. The lag to the IMU's contacts is measured and reported
-(:func:`pipeline.agreement.evaluate.match_leg`), not assumed.
+(:func:`pipeline.agreement.match.match_leg`), not assumed.
 
 The plate's orientation comes from the rigid fits of :mod:`pipeline.agreement.reference`;
 the angular rate in the lab frame from the relative rotation of the frames either side
