@@ -6,7 +6,8 @@
 - :func:`cross_correlate` (:mod:`.clock`): the IMU's samples on the mocap clock;
 - :func:`match_leg` / :func:`match_trial` (:mod:`.match`): a leg's IMU strides with
   their reference lengths and mocap stride durations: what a calibration consumes;
-  :func:`match_contacts` and :func:`match_strides`, the same matching on arrays alone;
+- :func:`match_contacts`, :func:`match_strides` (:mod:`.pairing`): its pairing of IMU
+  contacts with mocap events, on arrays alone;
 - :func:`agreement`, :func:`agreement_table` (:mod:`.stats`): Table 1 statistics;
 - :func:`evaluate_study` (:mod:`.evaluate`), its tables (:mod:`.tables`) and
   :func:`write_evaluation` (:mod:`.report`, figures from :mod:`.figures`):
@@ -24,14 +25,14 @@ from .evaluate import Evaluation as Evaluation
 from .evaluate import evaluate_study as evaluate_study
 from .match import LegMatch as LegMatch
 from .match import MatchInfo as MatchInfo
-from .match import StrideEvents as StrideEvents
-from .match import contact_index as contact_index
-from .match import match_contacts as match_contacts
 from .match import match_leg as match_leg
-from .match import match_strides as match_strides
 from .match import match_trial as match_trial
 from .mocap_events import MocapEvents as MocapEvents
 from .mocap_events import mocap_contacts as mocap_contacts
+from .pairing import StrideEvents as StrideEvents
+from .pairing import contact_index as contact_index
+from .pairing import match_contacts as match_contacts
+from .pairing import match_strides as match_strides
 from .reference import PlateTrack as PlateTrack
 from .reference import plate_track as plate_track
 from .report import write_evaluation as write_evaluation

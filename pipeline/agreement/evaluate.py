@@ -18,7 +18,8 @@ from ..errors import InputError
 from ..params import LegParams
 from ..study import TrialRun, process_trial
 from ..types import Study, Trial
-from .match import MATCH_TOLERANCE_S, LegMatch, match_leg
+from .match import LegMatch, match_leg
+from .pairing import MATCH_TOLERANCE_S
 from .reference import MAX_GAP_S
 from .stats import agreement_table
 from .tables import contacts_frame, strides_frame

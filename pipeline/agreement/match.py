@@ -21,11 +21,11 @@ For one leg of one trial (:func:`match_leg`):
    excluded gap), and only those the runtime did not flag (``included``);
 4. mocap gait events from the plate alone (:mod:`pipeline.agreement.mocap_events`). Each
    IMU contact, mapped onto the mocap clock, is matched to the nearest event within
-   ``tolerance_s`` (one to one, :func:`match_contacts`). A stride whose two contacts
-   match two successive events of one run of frames gets the mocap's duration between
-   them (:func:`match_strides`). A calibration compares that duration with the IMU's
-   own duration, ``(i_end - i_start) / fs``, to find the effective rate without
-   circularity.
+   ``tolerance_s`` (one to one). A stride whose two contacts match two successive events
+   of one run of frames gets the mocap's duration between them
+   (:func:`pipeline.agreement.pairing.match_strides`). A calibration compares that
+   duration with the IMU's own duration, ``(i_end - i_start) / fs``, to find the
+   effective rate without circularity.
 
 Checks on the way (:class:`pipeline.errors.InputError`, one line naming file, trial,
 leg and the fix): a plate marker with no data in the whole trial; mocap and IMU that
@@ -37,7 +37,7 @@ how much of the IMU recording the mocap covers.
 
 Steps 3 and 4 on arrays alone, without the runtime's types: :func:`reference_strides
 <pipeline.agreement.reference.reference_strides>` on the contacts' mocap times, and
-:func:`contact_index` with :func:`match_strides` for the events.
+:mod:`pipeline.agreement.pairing` for the events.
 """
 
 from __future__ import annotations
@@ -52,6 +52,7 @@ from ..study import LegRun, TrialRun
 from ..types import Trial
 from .clock import ClockMap, Sync, cross_correlate
 from .mocap_events import MocapEvents, mocap_contacts
+from .pairing import MATCH_TOLERANCE_S, contact_index, match_strides
 from .reference import (
     FILLED,
     MAX_GAP_S,
@@ -65,24 +66,15 @@ from .reference import (
 __all__ = [
     "LegMatch",
     "MatchInfo",
-    "StrideEvents",
     "match_leg",
     "match_trial",
-    "match_contacts",
-    "match_strides",
-    "contact_index",
     "OFFSET_MODES",
     "CLOCK_MODES",
-    "MATCH_TOLERANCE_S",
     "OFFSET_CHECK_S",
 ]
 
 OFFSET_MODES = ("manifest", "xcorr")
 CLOCK_MODES = ("auto", "leg", "xcorr")
-#: An IMU contact and a mocap event within this are the same contact: under half of
-#: the shortest plausible stride (0.5 s between contacts of one leg), well above the
-#: lag of the end-of-swing event (some 40-70 ms) plus any residual clock error.
-MATCH_TOLERANCE_S = 0.2
 #: A manifest offset further than this from a clear cross-correlation estimate is
 #: refused (a tenth of a stride; a lab's synchronisation is good to a frame or two).
 OFFSET_CHECK_S = 0.1
@@ -232,142 +224,6 @@ class LegMatch:
         if length == "3d":
             return self.imu_length_m, self.ref_length_m
         return self.imu_length_horizontal_m, self.ref_length_horizontal_m
-
-
-def match_contacts(a_s: np.ndarray, b_s: np.ndarray, tolerance_s: float) -> np.ndarray:
-    """One-to-one nearest matching of times ``a_s`` to times ``b_s``.
-
-    Returns
-    -------
-    ``(len(a_s),)`` int64: the index into ``b_s`` of each ``a``'s match, ``-1`` for none.
-    Pairs are taken closest first, each time used once, none further than
-    ``tolerance_s``.
-    """
-    a = np.asarray(a_s, dtype=np.float64)
-    b = np.asarray(b_s, dtype=np.float64)
-    out = np.full(a.size, -1, dtype=np.int64)
-    if a.size == 0 or b.size == 0:
-        return out
-    d = np.abs(a[:, None] - b[None, :])
-    ia, ib = np.nonzero(d <= tolerance_s)
-    order = np.argsort(d[ia, ib], kind="stable")
-    used_b = np.zeros(b.size, dtype=bool)
-    for k in order:
-        i, j = ia[k], ib[k]
-        if out[i] < 0 and not used_b[j]:
-            out[i] = j
-            used_b[j] = True
-    return out
-
-
-def contact_index(contact_i: np.ndarray, i: np.ndarray) -> np.ndarray:
-    """Where each sample index ``i`` lies among a leg's contacts.
-
-    Parameters
-    ----------
-    contact_i:
-        ``(c,)`` sample indices of the leg's initial contacts.
-    i:
-        ``(n,)`` sample indices, e.g. the strides' ``i_start`` or ``i_end``.
-
-    Returns
-    -------
-    ``(n,)`` int64: the position in ``contact_i`` of each ``i``, ``-1`` where ``i`` is
-    not a contact.
-    """
-    pos = {int(c): k for k, c in enumerate(np.asarray(contact_i, dtype=np.int64))}
-    return np.array([pos.get(int(x), -1) for x in np.asarray(i)], dtype=np.int64)
-
-
-class StrideEvents(NamedTuple):
-    """Mocap events matched to one leg's IMU contacts and strides (:func:`match_strides`).
-
-    Attributes
-    ----------
-    contact_event:
-        ``(c,)`` int64: the event matched to each contact (an index into the events),
-        ``-1`` for none.
-    contact_event_s:
-        ``(c,)`` that event's time (s, mocap clock), NaN for none.
-    start_event, end_event:
-        ``(n,)`` int64: the events matched to each stride's first and second contact,
-        ``-1`` for none.
-    successive:
-        ``(n,)`` bool: both matched, to successive events of one run of frames.
-    event_start_s, event_end_s:
-        ``(n,)`` those events' times (s, mocap clock), NaN for none.
-    mocap_duration_s:
-        ``(n,)`` the mocap's stride duration, ``event_end_s - event_start_s`` where
-        ``successive``, else NaN.
-    """
-
-    contact_event: np.ndarray
-    contact_event_s: np.ndarray
-    start_event: np.ndarray
-    end_event: np.ndarray
-    successive: np.ndarray
-    event_start_s: np.ndarray
-    event_end_s: np.ndarray
-    mocap_duration_s: np.ndarray
-
-
-def match_strides(
-    contact_t_s: np.ndarray,
-    start_contact: np.ndarray,
-    end_contact: np.ndarray,
-    event_t_s: np.ndarray,
-    event_run: np.ndarray,
-    tolerance_s: float = MATCH_TOLERANCE_S,
-) -> StrideEvents:
-    """Match a leg's IMU contacts to its mocap events, and its strides to mocap strides.
-
-    Arrays only: what :func:`match_leg` does after it has mapped the IMU's contacts onto
-    the mocap clock and found the mocap's events, for callers that hold neither a trial
-    nor a runtime result (a calibration's candidate values).
-
-    Parameters
-    ----------
-    contact_t_s:
-        ``(c,)`` the IMU's initial contacts on the mocap clock (s).
-    start_contact, end_contact:
-        ``(n,)`` int: each stride's two contacts as positions in ``contact_t_s``, ``-1``
-        where a stride's end is not among them (:func:`contact_index`). For strides
-        between successive contacts, ``arange(c - 1)`` and ``arange(1, c)``.
-    event_t_s:
-        ``(e,)`` the mocap's events (s, mocap clock), increasing
-        (:attr:`MocapEvents.times_s <pipeline.agreement.mocap_events.MocapEvents>`).
-    event_run:
-        ``(e,)`` int: the run of valid mocap frames each event lies in
-        (:attr:`MocapEvents.run <pipeline.agreement.mocap_events.MocapEvents>`).
-    tolerance_s:
-        Largest distance between a contact and its event (s).
-
-    Returns
-    -------
-    StrideEvents
-        Contacts are matched one to one, closest pairs first (:func:`match_contacts`); a
-        stride has a mocap duration where its two contacts match successive events of
-        one run.
-    """
-    tc = np.asarray(contact_t_s, dtype=np.float64)
-    ks = np.asarray(start_contact, dtype=np.int64)
-    ke = np.asarray(end_contact, dtype=np.int64)
-    et = np.asarray(event_t_s, dtype=np.float64)
-    er = np.asarray(event_run)
-    n_events = et.size
-    m = match_contacts(tc, et, tolerance_s)
-    ev = np.where(m >= 0, et[np.maximum(m, 0)] if n_events else np.nan, np.nan)
-    es = np.where(ks >= 0, m[np.maximum(ks, 0)] if tc.size else -1, -1)
-    ee = np.where(ke >= 0, m[np.maximum(ke, 0)] if tc.size else -1, -1)
-    succ = (es >= 0) & (ee == es + 1)
-    if n_events:
-        succ &= er[np.maximum(es, 0)] == er[np.maximum(ee, 0)]
-        ev_s = np.where(es >= 0, et[np.maximum(es, 0)], np.nan)
-        ev_e = np.where(ee >= 0, et[np.maximum(ee, 0)], np.nan)
-    else:
-        ev_s = ev_e = np.full(ks.size, np.nan)
-    dur = np.where(succ, ev_e - ev_s, np.nan)
-    return StrideEvents(m, ev, es, ee, succ, ev_s, ev_e, dur)
 
 
 def _where(trial: Trial, side: str) -> str:
