@@ -152,15 +152,14 @@ def fit_subject(trials, spec: CohortSpec) -> dict:
     res = cal.result
     params = []
     for i, p in enumerate(cal.params):
-        se = float(res.se[i])
-        reason = res.reasons[i] if p.free else (p.reason or res.reasons[i])
+        se, reason = res.determined(i)
         params.append(
             {
                 "kind": p.kind,
                 "owner": p.owner,
                 "side": p.side,
                 "value": float(res.values[i]),
-                "se": se if (np.isfinite(se) and p.free and reason is None) else None,
+                "se": se,
                 "reason": reason,
             }
         )

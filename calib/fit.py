@@ -7,21 +7,31 @@ stance temperature from soft to hard and restarting from several thresholds (the
 threshold cost is not convex), then reports standard errors from the Jacobian and which
 parameters the data could not determine.
 
-Parameters are fitted through a bounded, unconstrained reparameterisation,
+Parameters are fitted through a bounded, unconstrained reparameterisation
+(:mod:`calib._bounded`),
 ``value = lo + (hi - lo) * sigmoid(logit((initial - lo) / (hi - lo)) + u)``, so a value
 never leaves its physical range (:data:`BOUNDS`) and ``u = 0`` is the start; a value that
 ends within 1 % of its range's edge is reported as having run to its bound.
+
+The residual is an argument of :func:`solve` (and of the functions it calls):
+``residual(u, args) -> r`` with ``args`` as :func:`residual_args` makes them, by default
+:func:`residual_fn`; a caller that wants to count or time evaluations passes its own.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+import functools
+from collections.abc import Callable
+from dataclasses import dataclass, replace
 
 import equinox as eqx
 import jax
 import numpy as np
 import optimistix as optx
 
+from pipeline.errors import FitError
+
+from ._bounded import dvalue_dz, logit_bounded, sigmoid_bounded
 from ._jax import jnp
 from .batch import Batch
 from .objectives import Targets, residuals, weight_vector
@@ -32,7 +42,10 @@ __all__ = [
     "FitProblem",
     "FitResult",
     "solve",
+    "residual_fn",
+    "residual_args",
     "residual_vector",
+    "logit_bounded",
     "DEFAULT_TEMPERATURES",
     "FALLBACK_TEMPERATURES",
     "SOLVER_NAME",
@@ -120,7 +133,6 @@ class FitProblem:
     targets: Targets
     weights: dict[str, float]
     rate_index: np.ndarray  # (D,) params index of each rate in targets.fs_ts_*
-    leg_mask: np.ndarray = field(default=None)  # (L,) bool: real legs (not padding)
 
     @property
     def free(self) -> np.ndarray:
@@ -153,6 +165,20 @@ class FitResult:
     """The cost 2 standard errors either side of each determined threshold at the result
     (:func:`one_sided_edges`, :class:`Edge`)."""
 
+    def determined(self, i: int) -> tuple[float | None, str | None]:
+        """``(se, None)`` where value ``i`` is exported as fitted, else ``(None, reason)``.
+
+        A value is fitted when it was free, has a finite standard error and no reason
+        against it (the solve's, or for a fixed value its parameter's own); ``reason`` is
+        None only where a free value has neither a standard error nor a stated reason.
+        """
+        p = self.problem.params[i]
+        reason = self.reasons[i] if p.free else (p.reason or self.reasons[i])
+        se = self.se[i]
+        if np.isfinite(se) and p.free and reason is None:
+            return float(se), None
+        return None, reason
+
 
 def _init_bounds(problem: FitProblem):
     init = np.array([p.init for p in problem.params])
@@ -161,27 +187,34 @@ def _init_bounds(problem: FitProblem):
     return jnp.asarray(init), jnp.asarray(lo), jnp.asarray(hi)
 
 
-def logit_bounded(v, lo, hi):
-    """``logit((v - lo) / (hi - lo))``, with the fraction kept within ``[1e-9, 1 - 1e-9]``
-    as in :func:`_values`, so that a value at its bound maps to a finite number."""
-    frac = np.clip((np.asarray(v, float) - lo) / (np.asarray(hi, float) - lo), 1e-9, 1 - 1e-9)
-    return np.log(frac) - np.log1p(-frac)
-
-
 def _values(init, lo, hi, free_idx, u):
     """Physical values: ``init`` for fixed entries, the bounded map of ``u`` for free ones."""
-    frac = jnp.clip((init - lo) / (hi - lo), 1e-9, 1 - 1e-9)
-    z0 = jnp.log(frac) - jnp.log1p(-frac)
+    z0 = logit_bounded(init, lo, hi)
     shift = jnp.zeros_like(init).at[free_idx].set(u, unique_indices=True)
     free = jnp.zeros(init.shape, bool).at[free_idx].set(True, unique_indices=True)
-    return jnp.where(free, lo + (hi - lo) * jax.nn.sigmoid(z0 + shift), init)
+    return jnp.where(free, sigmoid_bounded(z0 + shift, lo, hi), init)
 
 
+# The fit's weighted residuals (calib.objectives.residuals) at parameters u, (n_free,),
+# with args from residual_args: the default residual of solve (public as residual_fn).
 def _residual_fn(u, args):
     (data, targets, init, lo, hi, free_idx, index, rate_idx, temperature, settings, weights) = args
     vals = _values(init, lo, hi, free_idx, u)
     out = batch_differentiable(data, vals[index], temperature, settings)
     return residuals(out, data.stride_mask, vals[rate_idx], targets, weights)
+
+
+#: Residual functions take ``(u, args)``; ``args`` is :func:`residual_args`'s tuple.
+Residual = Callable
+residual_fn: Residual = _residual_fn
+
+
+@functools.cache
+def compiled(residual: Residual):
+    """``(value, jacobian)``: ``residual`` and its forward-mode Jacobian, each jitted once
+    per residual function (``filter_jit``: the settings in ``args`` are Python values,
+    hence static)."""
+    return eqx.filter_jit(residual), eqx.filter_jit(jax.jacfwd(residual))
 
 
 def _args(problem: FitProblem, temperature: float):
@@ -202,32 +235,39 @@ def _args(problem: FitProblem, temperature: float):
     )
 
 
-# filter_jit: the settings in ``args`` are Python values, hence static
-_residual_jit = eqx.filter_jit(_residual_fn)
-_jacobian_jit = eqx.filter_jit(jax.jacfwd(_residual_fn))
+#: The ``args`` of a residual function for a problem at a stance temperature (m/s^2): the
+#: batch's data, the targets, the parameters' starts and bounds, the index maps, the
+#: temperature, the twin's settings and the objectives' weights.
+residual_args = _args
+_residual_jit, _jacobian_jit = compiled(residual_fn)  # the names benchmarks/run.py uses
 
 
-def residual_vector(problem: FitProblem, u, temperature: float) -> np.ndarray:
-    return np.asarray(_residual_jit(jnp.asarray(u), _args(problem, temperature)))
+def residual_vector(
+    problem: FitProblem, u, temperature: float, *, residual: Residual = residual_fn
+) -> np.ndarray:
+    """``residual`` at parameters ``u`` and a stance temperature (m/s^2), as numpy."""
+    value, _ = compiled(residual)
+    return np.asarray(value(jnp.asarray(u), residual_args(problem, temperature)))
 
 
-def _least_squares(u0, args, max_steps: int):
+def _least_squares(u0, args, max_steps: int, residual: Residual = residual_fn):
     # Every start and temperature runs to the full stop. Starts that competed to a loose
     # stop (rtol 1e-2), and softer temperatures stopped at 1e-4, were tried and refused:
     # on a 60-wearer cohort they sent 4 fits into the spurious basin of tiny thresholds
     # (a threshold at its 0.05 bound) that the full stop avoids.
     solver = lm_solver()
-    sol = optx.least_squares(_residual_fn, solver, u0, args, max_steps=max_steps, throw=False)
+    value, _ = compiled(residual)
+    sol = optx.least_squares(residual, solver, u0, args, max_steps=max_steps, throw=False)
     ok = bool(sol.result == optx.RESULTS.successful)
     name = SOLVER_NAME
     if not ok:
         # a run that stopped at max_steps while lowering the cost is kept (the next
         # temperature continues from it); only a run that made no progress falls back
-        r0 = np.asarray(_residual_jit(u0, args))
-        r1 = np.asarray(_residual_jit(sol.value, args))
+        r0 = np.asarray(value(u0, args))
+        r1 = np.asarray(value(sol.value, args))
         if not (np.all(np.isfinite(r1)) and r1 @ r1 < r0 @ r0):
             sol2 = optx.least_squares(
-                _residual_fn,
+                residual,
                 optx.Dogleg(rtol=1e-6, atol=1e-8),
                 u0,
                 args,
@@ -245,15 +285,37 @@ def solve(
     temperatures: tuple[float, ...] = DEFAULT_TEMPERATURES,
     threshold_starts: tuple[float, ...] = (1.0, 0.6, 1.6),
     max_steps: int = 40,
+    residual: Residual = residual_fn,
 ) -> FitResult:
-    """Fit the free parameters; see the module docstring."""
+    """Fit the free parameters; see the module docstring.
+
+    Parameters
+    ----------
+    problem:
+        What to fit.
+    temperatures:
+        Stance temperatures of the annealing (m/s^2), soft to hard; the result and its
+        uncertainty are reported at the last.
+    threshold_starts:
+        Multiples of the thresholds' starts that compete at the first temperature.
+    max_steps:
+        The solver's step limit per start and temperature.
+    residual:
+        ``residual(u, args) -> r``, ``args`` from :func:`residual_args`; every
+        evaluation of the fit (solver, costs, Jacobian, edges) goes through it.
+
+    Raises
+    ------
+    FitError
+        Where every parameter is fixed, or every start gives a non-finite cost.
+    """
     n_free = int(problem.free.sum())
     if n_free == 0:
-        raise ValueError("nothing to fit: every parameter is fixed")
+        raise FitError("nothing to fit: every parameter is fixed")
     kinds = [p.kind for p in problem.params if p.free]
     is_thr = np.array([k == "threshold" for k in kinds])
     u_zero = jnp.zeros(n_free)
-    r0 = residual_vector(problem, u_zero, temperatures[-1])
+    r0 = residual_vector(problem, u_zero, temperatures[-1], residual=residual)
     cost_before = float(0.5 * r0 @ r0)
     best = None
     starts = threshold_starts if is_thr.any() else (1.0,)
@@ -263,28 +325,38 @@ def solve(
         u = jnp.asarray(
             np.where(is_thr, logit_bounded(target, lo, hi) - logit_bounded(init, lo, hi), 0.0)
         )
-        sol, ok, name = _least_squares(u, _args(problem, temperatures[0]), max_steps)
-        r = residual_vector(problem, sol.value, temperatures[0])
+        sol, ok, name = _least_squares(
+            u, residual_args(problem, temperatures[0]), max_steps, residual
+        )
+        r = residual_vector(problem, sol.value, temperatures[0], residual=residual)
         cost = float(0.5 * r @ r)
         if np.isfinite(cost) and (best is None or cost < best[0]):
             best = (cost, sol.value, ok, int(sol.stats["num_steps"]), name)
     if best is None:
-        raise FloatingPointError("every start of the fit gave a non-finite cost")
+        raise FitError("every start of the fit gave a non-finite cost")
     _, u, ok_all, steps, name = best
     for T in temperatures[1:]:  # ... and the best one is annealed to the hard limit
-        sol, ok, name = _least_squares(u, _args(problem, T), max_steps)
+        sol, ok, name = _least_squares(u, residual_args(problem, T), max_steps, residual)
         u = sol.value
         steps += int(sol.stats["num_steps"])
         ok_all &= ok
-    args = _args(problem, temperatures[-1])
-    r = np.asarray(_residual_jit(u, args))
-    J = np.asarray(_jacobian_jit(u, args))
+    args = residual_args(problem, temperatures[-1])
+    value, jacobian = compiled(residual)
+    r = np.asarray(value(u, args))
+    J = np.asarray(jacobian(u, args))
     cost = float(0.5 * r @ r)
     gain = gauss_newton_gain(J, r)
     converged, msg = convergence(ok_all, gain)
     values, se, reasons = _uncertainty(problem, u, r, J)
     edges = one_sided_edges(
-        problem, u=np.asarray(u), se=se, reasons=reasons, temperature=temperatures[-1], r=r, J=J
+        problem,
+        u=np.asarray(u),
+        se=se,
+        reasons=reasons,
+        temperature=temperatures[-1],
+        r=r,
+        J=J,
+        residual=residual,
     )
     n_res = int(np.count_nonzero(r))
     solver_name = name
@@ -377,8 +449,7 @@ def _uncertainty(problem: FitProblem, u, r: np.ndarray, J: np.ndarray):
         hi_all = np.array([q.bounds[1] for q in problem.params])
         for j, k in enumerate(np.flatnonzero(good)):
             i = free_idx[k]
-            dv_du = (values[i] - lo_all[i]) * (hi_all[i] - values[i]) / (hi_all[i] - lo_all[i])
-            se[i] = dv_du * se_u[j]
+            se[i] = dvalue_dz(values[i], lo_all[i], hi_all[i]) * se_u[j]
     for k in np.flatnonzero(undetermined):
         reasons[free_idx[k]] = (
             "not determined by the data: the objectives' Jacobian has "
@@ -481,6 +552,7 @@ def one_sided_edges(
     temperature: float,
     r: np.ndarray | None = None,
     J: np.ndarray | None = None,
+    residual: Residual = residual_fn,
 ) -> tuple[Edge, ...]:
     """For each free threshold with a standard error (and no reason against it), the cost
     at ``value +- 2 se`` with the other values held, against the Gauss-Newton quadratic of
@@ -498,11 +570,12 @@ def one_sided_edges(
     ]
     if not todo:
         return ()
-    args = _args(problem, temperature)
+    args = residual_args(problem, temperature)
+    value, jacobian = compiled(residual)
     u0 = np.asarray(u, float)
     if r is None or J is None:
-        r = np.asarray(_residual_jit(jnp.asarray(u0), args))
-        J = np.asarray(_jacobian_jit(jnp.asarray(u0), args))
+        r = np.asarray(value(jnp.asarray(u0), args))
+        J = np.asarray(jacobian(jnp.asarray(u0), args))
     cost = float(0.5 * r @ r)
     if not (np.isfinite(cost) and cost > 0 and np.all(np.isfinite(J))):
         return ()
@@ -519,7 +592,7 @@ def one_sided_edges(
             du = float(logit_bounded(v, lo, hi) - z0)
             uu = u0.copy()
             uu[j] += du
-            rr = np.asarray(_residual_jit(jnp.asarray(uu), args))
+            rr = np.asarray(value(jnp.asarray(uu), args))
             rise = float((0.5 * rr @ rr - cost) / cost)
             ends.append(
                 (v, rise, float(g[j] * du / cost), float(0.5 * h[j] * du * du / cost), v != want)

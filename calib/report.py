@@ -27,9 +27,7 @@ def fit_table(cal: Calibrated) -> pd.DataFrame:
                 "fitted": res.values[i],
                 "se": se if np.isfinite(se) else np.nan,
                 "unit": _UNIT[p.kind],
-                "note": ""
-                if (p.free and res.reasons[i] is None)
-                else ((res.reasons[i] if p.free else p.reason) or ""),
+                "note": res.determined(i)[1] or "",
             }
         )
     return pd.DataFrame(rows)

@@ -138,9 +138,9 @@ def test_cli_bad_input(tmp_path, capsys, sim):
 def test_shared_threshold_gives_one_value_per_wearer(sim):
     _, study = sim
     spec = CalibrationSpec({"distance": 1.0}, shared_threshold=True, base=LegParams())
-    from calib.calibrate import _legs, _make_params
+    from calib.calibrate.params import leg_inputs, make_params
 
-    params, index, _ = _make_params(_legs(study.trials), spec)
+    params, index, _ = make_params(leg_inputs(study.trials), spec)
     thr = [p for p in params if p.kind == "threshold"]
     assert len(thr) == 1 and thr[0].side == "both"
     assert len(set(index[:, 0])) == 1
@@ -153,6 +153,130 @@ def test_logit_of_a_value_at_its_bound_is_finite():
 
     z = logit_bounded(np.array([0.05, 0.49, 5.0]), 0.05, 5.0)
     assert np.isfinite(z).all() and z[0] < z[1] < z[2]
+
+
+def test_bounded_map_is_one_formula_for_numpy_and_jax():
+    """The fit's bounded map (:mod:`calib._bounded`): numpy in, numpy out; JAX in (traced
+    too), JAX out; the same numbers; ``sigmoid_bounded`` inverts ``logit_bounded`` and its
+    derivative is ``dvalue_dz``."""
+    import jax
+
+    from calib._bounded import dvalue_dz, logit_bounded, sigmoid_bounded
+    from calib._jax import jnp
+
+    lo, hi = 0.97 * 256.0, 1.03 * 256.0
+    v = np.array([249.0, 256.0, 262.5])
+    z = logit_bounded(v, lo, hi)
+    assert isinstance(z, np.ndarray)
+    np.testing.assert_allclose(sigmoid_bounded(z, lo, hi), v, rtol=1e-14)
+    zj = jax.jit(lambda x: logit_bounded(x, jnp.asarray(lo), jnp.asarray(hi)))(jnp.asarray(v))
+    assert isinstance(zj, jax.Array)
+    np.testing.assert_allclose(np.asarray(zj), z, rtol=1e-14)
+    vj = jax.jit(lambda x: sigmoid_bounded(x, jnp.asarray(lo), jnp.asarray(hi)))(zj)
+    np.testing.assert_allclose(np.asarray(vj), v, rtol=1e-14)
+    h = 1e-6
+    fd = (sigmoid_bounded(z + h, lo, hi) - sigmoid_bounded(z - h, lo, hi)) / (2 * h)
+    np.testing.assert_allclose(dvalue_dz(v, lo, hi), fd, rtol=1e-6)
+
+
+def test_determined_is_the_one_se_or_reason_rule():
+    """:meth:`calib.fit.FitResult.determined`, which the file, the cohort record and the
+    printed table share: a free value with a finite standard error and no reason is
+    fitted; a reason, a non-finite SE or a fixed value gives the reason instead."""
+    from calib.fit import FitProblem, FitResult, Param
+
+    params = (
+        Param("threshold", "S", "left", 0.5),
+        Param("threshold", "S", "right", 0.5),
+        Param("fs", "D", "left", 256.0, nominal=256.0),
+        Param("scale", "D", "left", 1.0, free=False, reason="anchored"),
+    )
+    problem = FitProblem(params, np.zeros((1, 3), int), None, None, {}, np.zeros(1, int))
+    se = np.array([0.01, 0.3, np.nan, np.nan])
+    reasons = (None, "exceeds a quarter of its value", None, "anchored")
+    res = FitResult(problem, np.ones(4), se, reasons, 1.0, 0.5, 10, True, 3, 0.005, "ok")
+    assert res.determined(0) == (0.01, None)
+    assert res.determined(1) == (None, "exceeds a quarter of its value")
+    assert res.determined(2) == (None, None)  # the file writes "not determined"
+    assert res.determined(3) == (None, "anchored")
+
+
+@pytest.fixture(scope="module")
+def first_problem(sim):
+    from calib.calibrate import initial_problem
+
+    return initial_problem(sim[1].trials, CalibrationSpec({"mocap": 1.0}))
+
+
+def test_the_first_problem_runs_the_runtime_once_per_leg(sim, monkeypatch):
+    """The contact count, the twin's structure and the mocap targets of the first problem
+    all come from one runtime pass per leg (:class:`calib.calibrate.structure.RuntimePass`)."""
+    import calib.calibrate.structure as S
+    import calib.layout
+    import pipeline.process
+    from calib.calibrate import initial_problem
+
+    calls = []
+    real = pipeline.process.process_leg
+
+    def counted(*a, **k):
+        calls.append(1)
+        return real(*a, **k)
+
+    for module in (S, calib.layout, pipeline.process):
+        monkeypatch.setattr(module, "process_leg", counted)
+    su = initial_problem(sim[1].trials, CalibrationSpec({"mocap": 1.0}))
+    assert len(calls) == len(su.legs) == len(su.runs.results)
+    assert su.segmentation_errors == 0
+    for i, r in enumerate(su.runs.results):
+        k = r.contacts.size
+        assert np.array_equal(np.asarray(su.batch.data.contacts[i][:k]), r.contacts)
+
+
+def test_solve_evaluates_the_residual_it_is_given(first_problem):
+    """``solve(problem, residual=...)``: every evaluation of the fit goes through the
+    residual passed (a counting one here, linear in ``u``: its minimum is known), and a
+    residual that is never finite is a FitError."""
+    import jax
+
+    from calib._bounded import logit_bounded, sigmoid_bounded
+    from calib._jax import jnp
+    from calib.fit import solve
+
+    problem = first_problem.problem
+    n_free = int(problem.free.sum())
+    shift = np.linspace(-0.5, 0.5, n_free)
+    calls = []
+
+    def linear(u, args):
+        jax.debug.callback(lambda: calls.append(1))
+        return jnp.concatenate([u - jnp.asarray(shift), jnp.array([0.1])])
+
+    res = solve(problem, residual=linear, temperatures=(0.005,))
+    jax.effects_barrier()
+    assert calls
+    free = np.flatnonzero(problem.free)
+    p = [problem.params[i] for i in free]
+    lo, hi = np.array([q.bounds[0] for q in p]), np.array([q.bounds[1] for q in p])
+    init = np.array([q.init for q in p])
+    want = sigmoid_bounded(logit_bounded(init, lo, hi) + shift, lo, hi)
+    np.testing.assert_allclose(res.values[free], want, rtol=1e-9)
+    assert res.cost_after == pytest.approx(0.005, rel=1e-9)
+
+    def never_finite(u, args):
+        return u * jnp.nan
+
+    with pytest.raises(FitError, match="every start of the fit gave a non-finite cost"):
+        solve(problem, residual=never_finite, temperatures=(0.005,), max_steps=2)
+
+
+def test_nothing_to_fit_is_a_fit_error(first_problem):
+    from calib.fit import solve
+
+    problem = first_problem.problem
+    fixed = replace(problem, params=tuple(replace(p, free=False) for p in problem.params))
+    with pytest.raises(FitError, match="nothing to fit: every parameter is fixed"):
+        solve(fixed)
 
 
 def test_padding_to_larger_slots_leaves_the_residuals_unchanged(sim):
@@ -180,19 +304,19 @@ def test_a_fit_that_ends_at_a_bound_is_refitted_from_a_harder_start(sim, monkeyp
     """When the default annealing ends with a value at its bound, calibrate refits once
     over the fallback temperatures and says so; if that fails too, the first error
     stands; a spec that names its temperatures gets no fallback."""
-    import calib.calibrate as C
+    import calib.calibrate.rounds as R
     from calib.fit import DEFAULT_TEMPERATURES, FALLBACK_TEMPERATURES
 
-    real = C._calibrate
+    real = R._fit_rounds
     calls = []
 
-    def at_bound_by_default(trials, spec, temps):
+    def at_bound_by_default(setup, spec, temps):
         calls.append(tuple(temps))
         if tuple(temps) == DEFAULT_TEMPERATURES:
-            raise C._AtBound("threshold of S (left) ran to its bound")
-        return real(trials, spec, temps)
+            raise R._AtBound("threshold of S (left) ran to its bound")
+        return real(setup, spec, temps)
 
-    monkeypatch.setattr(C, "_calibrate", at_bound_by_default)
+    monkeypatch.setattr(R, "_fit_rounds", at_bound_by_default)
     spec = CalibrationSpec({"mocap": 1.0})
     cal = calibrate(sim[1], spec)
     assert calls == [DEFAULT_TEMPERATURES, FALLBACK_TEMPERATURES]
@@ -201,11 +325,11 @@ def test_a_fit_that_ends_at_a_bound_is_refitted_from_a_harder_start(sim, monkeyp
     assert "threshold of S (left) ran to its bound" in cal.notes[-1]
     assert cal.parity_max_mm < 5.0
 
-    def always(trials, spec, temps):
+    def always(setup, spec, temps):
         calls.append(tuple(temps))
-        raise C._AtBound(f"ran to its bound at {temps[0]}")
+        raise R._AtBound(f"ran to its bound at {temps[0]}")
 
-    monkeypatch.setattr(C, "_calibrate", always)
+    monkeypatch.setattr(R, "_fit_rounds", always)
     calls.clear()
     with pytest.raises(FitError, match="at 0.05"):
         calibrate(sim[1], spec)
@@ -219,14 +343,14 @@ def test_a_fit_that_ends_at_a_bound_is_refitted_from_a_harder_start(sim, monkeyp
 def test_pivot_radius_is_fitted_only_across_wearers_who_share_devices(sim):
     """Which wearers get a fitted pivot radius (no fit, only the parameter set-up): the
     first wearer of a group linked by shared devices is the anchor."""
-    from calib.calibrate import _legs, _radius_params
+    from calib.calibrate.params import leg_inputs, radius_params
 
     s, one = sim
     both = s.study  # two wearers, one device pair
     pivot = LegParams(zupt="pivot")
     notes: list[str] = []
-    r = _radius_params(
-        _legs(both.trials), CalibrationSpec({"mocap": 1.0}, base=pivot), {"mocap"}, notes
+    r = radius_params(
+        leg_inputs(both.trials), CalibrationSpec({"mocap": 1.0}, base=pivot), {"mocap"}, notes
     )
     first, second = both.subjects[0], both.subjects[1]
     assert set(r) == {first, second} and not notes
@@ -235,8 +359,8 @@ def test_pivot_radius_is_fitted_only_across_wearers_who_share_devices(sim):
     # one wearer: its radius cannot be told from its devices' scales
     notes = []
     assert (
-        _radius_params(
-            _legs(one.trials), CalibrationSpec({"mocap": 1.0}, base=pivot), {"mocap"}, notes
+        radius_params(
+            leg_inputs(one.trials), CalibrationSpec({"mocap": 1.0}, base=pivot), {"mocap"}, notes
         )
         == {}
     )
@@ -252,14 +376,14 @@ def test_pivot_radius_is_fitted_only_across_wearers_who_share_devices(sim):
 
     notes = []
     spec = CalibrationSpec({"mocap": 1.0}, base=pivot)
-    assert _radius_params(_legs(tuple(map(own, both.trials))), spec, {"mocap"}, notes) == {}
+    assert radius_params(leg_inputs(tuple(map(own, both.trials))), spec, {"mocap"}, notes) == {}
     assert "no device was worn by two wearers" in notes[0]
     for spec, obj in (
         (CalibrationSpec({"mocap": 1.0}), {"mocap"}),  # plain update
         (CalibrationSpec({"distance": 1.0}, base=pivot), {"distance"}),
         (CalibrationSpec({"mocap": 1.0}, base=pivot, fit_pivot_radius=False), {"mocap"}),
     ):
-        assert _radius_params(_legs(both.trials), spec, obj, []) == {}
+        assert radius_params(leg_inputs(both.trials), spec, obj, []) == {}
 
 
 def test_shank_fit_with_a_pivot_radius_centres_every_wearer_leg(tmp_path):
@@ -330,11 +454,11 @@ def test_a_fit_that_does_not_converge_writes_nothing(sim, mocap_fit, tmp_path, c
     """A fit stopped far from a stationary point (one solver step per solve) is an error
     with the gain it left, from the API and the command line (exit 2, no file); the
     fixture's full fit passes the same test."""
-    import calib.calibrate as C
+    import calib.calibrate.rounds as R
     from calib.fit import CONVERGED_GAIN, solve
     from pipeline.sim import write_sim_study
 
-    monkeypatch.setattr(C, "solve", lambda problem, **kw: solve(problem, max_steps=1, **kw))
+    monkeypatch.setattr(R, "solve", lambda problem, **kw: solve(problem, max_steps=1, **kw))
     with pytest.raises(FitError, match="did not converge: a Gauss-Newton step"):
         calibrate(sim[1], CalibrationSpec({"mocap": 1.0}, temperatures=(0.005,)))
     manifest = write_sim_study(sim[0], tmp_path / "study")

@@ -1,0 +1,87 @@
+"""A fit as the runtime's calibration file (:class:`pipeline.calibration.Calibration`):
+device values by device id, wearer values by wearer and leg, per-side defaults, and the
+provenance."""
+
+from __future__ import annotations
+
+import datetime as _dt
+
+import numpy as np
+
+from pipeline._version import __version__
+from pipeline.calibration import SETTING_KEYS, Calibration, FittedValue
+
+from .spec import Calibrated
+
+__all__ = ["to_calibration"]
+
+
+def to_calibration(cal: Calibrated, data_description: dict) -> Calibration:
+    """The runtime's calibration file for a fit; ``data_description`` is recorded as the
+    data it was fitted on."""
+    res = cal.result
+    fitted = {}
+    for i, _ in enumerate(cal.params):
+        se, reason = res.determined(i)
+        value = float(res.values[i])
+        fitted[i] = (
+            FittedValue(value, se)
+            if se is not None
+            else FittedValue(value, None, reason or "not determined")
+        )
+    devices: dict[str, dict] = {}
+    wearers: dict[str, dict] = {}
+    for i, p in enumerate(cal.params):
+        if p.kind in ("fs", "scale"):
+            key = "fs_effective_hz" if p.kind == "fs" else "scale"
+            devices.setdefault(p.owner, {"side": p.side})[key] = fitted[i]
+        else:
+            key = "pivot_radius_m" if p.kind == "pivot_radius" else "stationary_threshold_m_s2"
+            sides = ("left", "right") if p.side == "both" else (p.side,)
+            for s in sides:
+                wearers.setdefault(p.owner, {}).setdefault(s, {})[key] = fitted[i]
+    defaults = {}
+    for side in ("left", "right"):
+        vals = [
+            fitted[i]
+            for i, p in enumerate(cal.params)
+            if p.kind == "threshold" and p.side in (side, "both")
+        ]
+        if vals:
+            v = float(np.mean([f.value for f in vals]))
+            defaults[side] = {
+                "stationary_threshold_m_s2": FittedValue(
+                    v,
+                    None,
+                    f"mean of the {len(vals)} fitted {side} thresholds, for wearers not "
+                    "in this file",
+                )
+            }
+    prov = {
+        "objectives": [{"name": n, "weight": w} for n, w in cal.spec.objectives.items()],
+        "software": f"gaitcal {__version__}",
+        "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+        "data": data_description,
+        "fit": {
+            "solver": res.solver,
+            "cost_before": res.cost_before,
+            "cost_after": res.cost_after,
+            "n_residuals": res.n_residuals,
+            "converged": res.converged,
+            "gauss_newton_gain": res.gain,
+            "steps": res.steps,
+            "rounds": cal.rounds,
+            "final_temperature_m_s2": res.temperature,
+            "threshold_starts": list(res.starts),
+            "shared_threshold": cal.spec.shared_threshold,
+            "length": cal.spec.length,
+            "parity_max_mm": cal.parity_max_mm,
+        },
+        "notes": list(cal.notes),
+        "settings": {
+            k: (list(v) if isinstance(v, tuple) else v)
+            for k, v in cal.spec.base.__dict__.items()
+            if k in SETTING_KEYS
+        },
+    }
+    return Calibration(devices, wearers, defaults, prov)

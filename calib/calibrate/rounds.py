@@ -1,0 +1,219 @@
+"""The fit in rounds: solve on the structure fixed at the current values, rebuild the
+structure at the result (one runtime pass per leg per candidate), accept the step only if
+the cost on the rebuilt structure is lower, else a shorter one; the annealing's fallback;
+the final checks (bounds, convergence, parity with the runtime)."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from pipeline.errors import FitError, InputError
+from pipeline.types import Study, Trial
+
+from .._bounded import logit_bounded, sigmoid_bounded
+from ..fit import (
+    DEFAULT_TEMPERATURES,
+    FALLBACK_TEMPERATURES,
+    FitProblem,
+    FitResult,
+    residual_vector,
+    solve,
+    with_init,
+)
+from .spec import Calibrated, CalibrationSpec
+from .structure import (
+    Setup,
+    build,
+    hard_lengths,
+    initial_problem,
+    parity_max_mm,
+    runtime_pass,
+)
+from .targets import objective_targets
+
+__all__ = ["calibrate"]
+
+
+class _AtBound(FitError):
+    """A fitted value within 1 % of its range's edge."""
+
+
+def calibrate(study: Study | tuple[Trial, ...], spec: CalibrationSpec) -> Calibrated:
+    """Fit the study; see :mod:`calib.calibrate`."""
+    trials = study.trials if isinstance(study, Study) else tuple(study)
+    setup = initial_problem(trials, spec)
+    if spec.temperatures is not None:
+        return _fit_rounds(setup, spec, spec.temperatures)
+    try:
+        return _fit_rounds(setup, spec, DEFAULT_TEMPERATURES)
+    except _AtBound as first:
+        try:
+            cal = _fit_rounds(setup, spec, FALLBACK_TEMPERATURES)
+        except FitError:
+            raise first from None
+        soft = ", ".join(f"{t:g}" for t in DEFAULT_TEMPERATURES)
+        hard = ", ".join(f"{t:g}" for t in FALLBACK_TEMPERATURES)
+        note = (
+            f"annealed over {soft} m/s^2 the fit ended at a bound ({first}); refitted over"
+            f" {hard} m/s^2, which ended within the bounds"
+        )
+        return replace(cal, notes=(*cal.notes, note))
+
+
+def _fit_rounds(su: Setup, spec: CalibrationSpec, temps) -> Calibrated:
+    """The rounds from the first problem ``su`` over the annealing ``temps``."""
+    legs, params, index = su.legs, su.params, su.index
+    notes = list(su.notes)
+    values, batch, problem, runs = su.values, su.batch, su.problem, su.runs
+    before = hard_lengths(batch, values, index, spec.length)
+    result = None
+    rounds = 0
+    contacts_prev = np.asarray(batch.data.contacts)
+    cost_prev = _cost(problem, temps[-1])
+    seg_prev = su.segmentation_errors
+    for rounds in range(1, spec.max_rounds + 1):
+        fitted = solve(problem, temperatures=temps)
+        # The structure (contacts, first rest) was fixed at the start values; rebuild it at
+        # the fit and accept the step only if the cost on the rebuilt structure is lower,
+        # else halve the step (in the fitted parameterisation): a weakly determined
+        # threshold must not wander to where the runtime's contacts break.
+        start = np.array([p.init for p in problem.params])
+        is_thr = np.array([p.kind == "threshold" for p in problem.params])
+        keep_thr = np.where(is_thr, start, fitted.values)
+        candidates = [(fitted.values, "full"), (keep_thr, "thresholds kept")]
+        candidates += [
+            (_between(problem, start, fitted.values, 0.5**h), f"{0.5**h:g}") for h in range(1, 4)
+        ]
+        accepted = None
+        for trial_values, how in candidates:
+            try:
+                r_new = runtime_pass(legs, trial_values, index, spec)
+            except InputError:
+                continue  # the runtime fails at these values
+            try:
+                b_new = build(legs, r_new, su.n_buffer, su.n_contacts)
+                t_new = objective_targets(
+                    legs,
+                    r_new,
+                    index,
+                    int(b_new.data.stride_mask.shape[1]),
+                    spec,
+                    su.rate_index,
+                    check_offset=False,  # checked on the first build
+                )
+            except FitError:
+                continue
+            p_new = with_init(problem, trial_values, b_new, t_new.targets)
+            c_new = _cost(p_new, temps[-1])
+            if c_new <= cost_prev * (1 + 1e-9) and t_new.segmentation_errors <= seg_prev:
+                accepted = (trial_values, b_new, p_new, c_new, how, r_new)
+                seg_prev = t_new.segmentation_errors
+                break
+        if accepted is None:
+            notes.append(
+                f"round {rounds}: no step lowered the cost on the rebuilt structure;"
+                " kept the previous values"
+            )
+            if result is None:
+                result = replace(fitted, values=start, edges=())
+            break
+        values, batch, problem, cost_prev, how, runs = accepted
+        # the edges are the solve's, at its result: at other values they mean nothing
+        result = fitted if how == "full" else replace(fitted, values=values, edges=())
+        if how == "thresholds kept":
+            # the thresholds the fit wanted break the runtime's contacts: hold them
+            problem = replace(
+                problem,
+                params=tuple(
+                    replace(
+                        p,
+                        free=False,
+                        reason="held: moving it further breaks the runtime's "
+                        "contact detection (strides no longer match the mocap)",
+                    )
+                    if p.kind == "threshold"
+                    else p
+                    for p in problem.params
+                ),
+            )
+            notes.append(
+                f"round {rounds}: the fitted thresholds change the runtime's contacts"
+                " so that strides no longer match the mocap; thresholds held"
+            )
+        elif how != "full":
+            notes.append(
+                f"round {rounds}: step shortened to {how} of the fit so that the "
+                "runtime's contacts stay valid"
+            )
+        contacts = np.asarray(batch.data.contacts)
+        if np.array_equal(contacts, contacts_prev):
+            break
+        contacts_prev = contacts
+    assert result is not None
+    result = replace(result, problem=problem)
+    lengths = hard_lengths(batch, values, index, spec.length)
+    # the runtime at the final values is the pass that built the final structure
+    parity = parity_max_mm(runs, lengths, spec.length)
+    _check_bounds(result, params)
+    result = _final_convergence(result)
+    notes += [e.note() for e in result.edges if e.steep_side]
+    return Calibrated(
+        result,
+        tuple(legs),
+        tuple(problem.params),
+        lengths,
+        before,
+        rounds,
+        parity,
+        tuple(notes),
+        spec,
+    )
+
+
+def _final_convergence(result: FitResult) -> FitResult:
+    """A fit whose last solve did not converge (:func:`calib.fit.convergence`) is an
+    error: no file. The verdict is the solve's, at the point it found; where a round kept
+    a shortened step instead, the notes say so."""
+    if not result.converged:
+        fewer = "--shared-threshold" + (
+            ", --fixed-pivot-radius"
+            if any(p.kind == "pivot_radius" and p.free for p in result.problem.params)
+            else ""
+        )
+        raise FitError(
+            f"the fit {result.message}; no calibration written: check the recordings and the "
+            f"objectives, or fit fewer values ({fewer})"
+        )
+    return result
+
+
+def _cost(problem: FitProblem, temperature: float) -> float:
+    r = residual_vector(problem, np.zeros(int(problem.free.sum())), temperature)
+    return float(0.5 * r @ r)
+
+
+def _between(problem: FitProblem, start: np.ndarray, end: np.ndarray, frac: float):
+    """Values a fraction ``frac`` of the way from ``start`` to ``end`` in the fit's
+    bounded parameterisation."""
+    out = start.copy()
+    for i, p in enumerate(problem.params):
+        if p.free:
+            lo, hi = p.bounds
+            z0, z1 = logit_bounded(start[i], lo, hi), logit_bounded(end[i], lo, hi)
+            out[i] = sigmoid_bounded(z0 + frac * (z1 - z0), lo, hi)
+    return out
+
+
+def _check_bounds(result: FitResult, params) -> None:
+    for p, v in zip(params, result.values, strict=True):
+        if not p.free:
+            continue
+        lo, hi = p.bounds
+        if min(v - lo, hi - v) < 0.01 * (hi - lo):
+            raise _AtBound(
+                f"{p.kind} of {p.owner} ({p.side}) ran to its bound ({v:.6g}, range {lo:.6g} to "
+                f"{hi:.6g}): the data cannot support a physical value; check the recordings "
+                "and the objectives"
+            )

@@ -1,0 +1,197 @@
+"""The twin's structure at a set of values, fixed by one pass of the runtime per leg, and
+the first fit problem of a study.
+
+A :class:`RuntimePass` runs :func:`pipeline.process.process_leg` once per leg at the
+values; the contacts and first rest of the twin's batch (:func:`build`), the objectives'
+mocap targets (:func:`calib.calibrate.targets.objective_targets`), the study's contact
+count and the parity check (:func:`parity_max_mm`) are all read from it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from pipeline.errors import FitError, InputError
+from pipeline.params import LegParams
+from pipeline.process import LegResult, process_leg
+from pipeline.types import Trial
+
+from .._jax import jnp
+from ..batch import Batch, LegKey, batch_outputs, build_batch, round_up
+from ..fit import FitProblem, Param
+from .params import leg_inputs, leg_params, make_params
+from .spec import CalibrationSpec, LegInput
+from .targets import FitTargets, objective_targets
+
+__all__ = [
+    "HARD_T",
+    "RuntimePass",
+    "runtime_pass",
+    "build",
+    "hard_lengths",
+    "parity_max_mm",
+    "Setup",
+    "initial_problem",
+]
+
+#: The stance temperature (m/s^2) at which the twin's stride lengths are reported: the
+#: hard limit.
+HARD_T = 1e-6
+
+
+class RuntimePass(NamedTuple):
+    """The runtime once per leg at one set of parameter values."""
+
+    values: np.ndarray
+    """``(P,)`` every parameter's value."""
+    params: tuple[LegParams, ...]
+    """Per leg, the runtime's settings at ``values`` (:func:`leg_params`)."""
+    results: tuple[LegResult, ...]
+    """Per leg, :func:`pipeline.process.process_leg` at those settings and their rate."""
+
+
+def runtime_pass(
+    legs: list[LegInput], values: np.ndarray, index: np.ndarray, spec: CalibrationSpec
+) -> RuntimePass:
+    """Run the runtime on every leg at ``values`` (``index`` maps legs to them).
+
+    Raises
+    ------
+    InputError
+        Where the runtime refuses a leg at these values (no stance, too short).
+    """
+    params = tuple(leg_params(spec, values[index[i]]) for i in range(len(legs)))
+    results = tuple(
+        process_leg(leg.recording.acc_m_s2, leg.recording.gyr_rad_s, p.fs_effective_hz, p)
+        for leg, p in zip(legs, params, strict=True)
+    )
+    return RuntimePass(np.asarray(values), params, results)
+
+
+def build(legs: list[LegInput], runs: RuntimePass, n_buffer: int, n_contacts: int) -> Batch:
+    """The twin's batch with the structure of ``runs`` (its contacts and first rests).
+
+    Raises
+    ------
+    FitError
+        Where the structure cannot be fixed there (the runtime splits a recording into
+        several walking bouts).
+    """
+    entries = [
+        (
+            LegKey(leg.trial.subject, leg.trial.trial, leg.recording.side, leg.recording.device),
+            leg.recording,
+            p.fs_effective_hz,
+            p,
+        )
+        for leg, p in zip(legs, runs.params, strict=True)
+    ]
+    try:
+        return build_batch(
+            entries, n_buffer=n_buffer, n_contacts=n_contacts, results=list(runs.results)
+        )
+    except InputError as exc:
+        raise FitError(f"the runtime fails at the fitted values: {exc}") from None
+
+
+def hard_lengths(batch: Batch, values, index, length: str) -> list[np.ndarray]:
+    """Per leg, the twin's stride lengths (m) at the hard limit, ``"horizontal"`` or
+    ``"3d"``."""
+    out = batch_outputs(batch.data, jnp.asarray(values), jnp.asarray(index), HARD_T, batch.settings)
+    arr = np.asarray(out.length_horizontal_m if length == "horizontal" else out.length_m)
+    mask = np.asarray(batch.data.stride_mask)
+    return [arr[i][mask[i]] for i in range(batch.n_legs)]
+
+
+def parity_max_mm(runs: RuntimePass, lengths_m: list[np.ndarray], length: str) -> float:
+    """The largest difference (mm) between the runtime's stride lengths in ``runs`` and
+    the twin's ``lengths_m`` at the same values; ``inf`` where a leg's stride counts
+    differ."""
+    parity = 0.0
+    for r, twin in zip(runs.results, lengths_m, strict=True):
+        ref = r.strides.length_horizontal_m if length == "horizontal" else r.strides.length_m
+        if ref.size == twin.size and ref.size:
+            parity = max(parity, float(np.abs(ref - twin).max() * 1e3))
+        elif ref.size != twin.size:
+            parity = float("inf")
+    return parity
+
+
+@dataclass(frozen=True)
+class Setup:
+    """The first fit problem of a study and what it was made of."""
+
+    legs: list[LegInput]
+    params: list[Param]
+    index: np.ndarray
+    notes: tuple[str, ...]
+    values: np.ndarray
+    n_buffer: int
+    n_contacts: int
+    rate_index: np.ndarray
+    batch: Batch
+    problem: FitProblem
+    runs: RuntimePass
+    """The runtime at ``values``: the structure of ``batch``."""
+    segmentation_errors: int
+    """Of the targets at ``values`` (:class:`calib.calibrate.targets.FitTargets`)."""
+
+
+def initial_problem(
+    trials: tuple[Trial, ...],
+    spec: CalibrationSpec,
+    *,
+    n_buffer: int | None = None,
+    n_contacts: int | None = None,
+) -> Setup:
+    """The first fit problem of :func:`calib.calibrate.calibrate`: parameters at their
+    starts, the twin's structure built by the runtime there, and the objectives' targets.
+    ``n_buffer`` and ``n_contacts`` default to the study's own (longest leg, most
+    contacts); larger ones pad with masks (the numbers do not change).
+
+    Raises
+    ------
+    InputError
+        Where the runtime refuses a leg at the start.
+    FitError
+        Where the study has no legs, too few strides, or nothing for an objective.
+    """
+    legs = leg_inputs(trials)
+    if not legs:
+        raise FitError("the study has no leg recordings to fit")
+    params, index, notes = make_params(legs, spec)
+    values = np.array([p.init for p in params])
+    n_max = max(leg.recording.n_samples for leg in legs)
+    runs = runtime_pass(legs, values, index, spec)
+    counts = [r.contacts.size for r in runs.results]
+    if sum(max(c - 1, 0) for c in counts) < 2:
+        raise FitError(
+            "too few strides to fit: the runtime finds fewer than two strides in the whole study"
+        )
+    n_buffer = max(round_up(n_max, 512), n_buffer or 0)
+    n_contacts = max(round_up(max(counts) + 4, 8), n_contacts or 0)
+    rate_index = np.unique(index[:, 1])
+    batch = build(legs, runs, n_buffer, n_contacts)
+    fit_targets: FitTargets = objective_targets(
+        legs, runs, index, int(batch.data.stride_mask.shape[1]), spec, rate_index
+    )
+    problem = FitProblem(
+        tuple(params), index, batch, fit_targets.targets, dict(spec.objectives), rate_index
+    )
+    return Setup(
+        legs,
+        params,
+        index,
+        tuple(notes),
+        values,
+        n_buffer,
+        n_contacts,
+        rate_index,
+        batch,
+        problem,
+        runs,
+        fit_targets.segmentation_errors,
+    )
