@@ -475,7 +475,7 @@ def test_a_threshold_at_an_edge_of_the_cost_is_named(mocap_fit):
     fit's Gauss-Newton quadratic, so no edge and no note. Five times its standard error
     reaches thresholds above 3 m/s^2, where stance takes in whole swings: the cost there
     rises far more than the quadratic's curvature."""
-    from calib.fit import ONE_SIDED_FACTOR, one_sided_edges
+    from calib.edges import ONE_SIDED_FACTOR, one_sided_edges
 
     res = mocap_fit.result
     determined = [
@@ -506,10 +506,11 @@ def test_a_threshold_at_an_edge_of_the_cost_is_named(mocap_fit):
 
 
 def test_edge_verdicts_in_closed_form():
-    """:class:`calib.fit.Edge` on made-up figures: the rise less the gradient term against
+    """:class:`calib.edges.Edge` on made-up figures: the rise less the gradient term against
     the curvature term, either side; a clipped side is not judged; a non-finite cost is an
     edge."""
-    from calib.fit import ONE_SIDED_FACTOR, Edge, Param
+    from calib.edges import ONE_SIDED_FACTOR, Edge
+    from calib.fit import Param
 
     p = Param("threshold", "S01", "right", 0.5)
     # quadratic both sides: rise = slope + curvature

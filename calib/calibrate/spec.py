@@ -11,7 +11,8 @@ from pipeline.errors import InputError
 from pipeline.params import LegParams
 from pipeline.types import LegRecording, Trial
 
-from ..fit import Edge, FitResult, Param
+from ..edges import Edge
+from ..fit import FitResult, Param
 from ..objectives import OBJECTIVES
 
 __all__ = ["CalibrationSpec", "LegInput", "Calibrated", "parse_objectives"]
@@ -108,6 +109,6 @@ class Calibrated:
     @property
     def edges(self) -> tuple[Edge, ...]:
         """The cost 2 standard errors either side of each determined threshold, at the last
-        solve's result (:func:`calib.fit.one_sided_edges`; empty where a round kept other
+        solve's result (:func:`calib.edges.one_sided_edges`; empty where a round kept other
         values); a note names those at an edge."""
         return self.result.edges

@@ -125,7 +125,7 @@ def mocap_targets(
     ``check_offset``: cross-check the manifest's offsets against a global
     cross-correlation (done on the first build; the data do not change after it).
     """
-    from pipeline.agreement.evaluate import match_trial
+    from pipeline.agreement import match_trial
     from pipeline.study import LegRun, TrialRun
 
     clock: dict[int, list[float]] = {}
