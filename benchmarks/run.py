@@ -1071,6 +1071,9 @@ DEFAULT = ("pipeline", "command", "memory", "twin", "fit", "cohort")
 
 
 def main(argv: list[str]) -> None:
+    from calib._jax import enable_x64
+
+    enable_x64()  # the twin and the fitter run in float64
     names = argv or list(DEFAULT)
     for name in names:
         SECTIONS[name]()

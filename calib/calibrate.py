@@ -62,7 +62,7 @@ from pipeline.process import process_leg
 from pipeline.study import resolve_rate
 from pipeline.types import LegRecording, Study, Trial
 
-from ._jax import jnp
+from ._jax import enable_x64, jnp
 from .batch import Batch, LegKey, batch_outputs, build_batch, round_up
 from .fit import (
     DEFAULT_TEMPERATURES,
@@ -546,6 +546,7 @@ def initial_problem(
     structure built by the runtime there, and the objectives' targets. ``n_buffer`` and
     ``n_contacts`` default to the study's own (longest leg, most contacts); larger ones
     pad with masks (the numbers do not change)."""
+    enable_x64()
     legs = _legs(trials)
     if not legs:
         raise FitError("the study has no leg recordings to fit")
@@ -584,6 +585,7 @@ def initial_problem(
 
 def calibrate(study: Study | tuple[Trial, ...], spec: CalibrationSpec) -> Calibrated:
     """Fit the study; see the module docstring."""
+    enable_x64()
     trials = study.trials if isinstance(study, Study) else tuple(study)
     if spec.temperatures is not None:
         return _calibrate(trials, spec, spec.temperatures)

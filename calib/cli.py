@@ -1,7 +1,9 @@
 """The ``gaitcal`` command line.
 
 Exit codes: 0 success, 2 bad input (one-line message, no traceback), 1 internal error.
-Subcommand modules are imported lazily (see :mod:`calib.commands`).
+Subcommand modules are imported lazily (see :mod:`calib.commands`). The runtime's
+subcommands run on a plain install; those that fit (:data:`NEEDS`) need the ``calib``
+extra, and say so in one line (exit 2) where it is not installed.
 """
 
 from __future__ import annotations
@@ -25,6 +27,34 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "cohort": ("cohort", "calibrate every subject of a study, in batches or on Dask"),
     "demo": ("demo", "simulate a paper-like pair and show what gaitcal does"),
 }
+
+#: The ``calib`` extra's top-level modules (pyproject.toml): the twin and the fitter's,
+#: and Dask's for a cohort.
+JAX_MODULES = ("jax", "jaxlib", "equinox", "optimistix")
+DASK_MODULES = ("dask", "distributed")
+#: subcommand -> the modules of the ``calib`` extra it imports
+NEEDS: dict[str, tuple[str, ...]] = {
+    "calibrate": JAX_MODULES,
+    "cohort": JAX_MODULES + DASK_MODULES,
+    "demo": JAX_MODULES,
+}
+EXTRA_HINT = "pip install 'gaitcal[calib]'"
+
+
+def first_missing(modules: tuple[str, ...]) -> str | None:
+    """The first of ``modules`` that cannot be imported here (found without importing it)."""
+    for name in modules:
+        try:
+            found = importlib.util.find_spec(name) is not None
+        except (ImportError, ValueError):  # a broken install, or an import blocked on purpose
+            found = False
+        if not found:
+            return name
+    return None
+
+
+def _extra_missing(command: str, module: str) -> str:
+    return f"{command} needs the calib extra ({module} is not installed): {EXTRA_HINT}"
 
 
 class _Parser(argparse.ArgumentParser):
@@ -59,11 +89,27 @@ def main(argv: list[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 2
+    missing = first_missing(NEEDS.get(args.command, ()))
+    if missing is not None:
+        print(
+            f"gaitcal {args.command}: error: {_extra_missing(args.command, missing)}",
+            file=sys.stderr,
+        )
+        return 2
     module = importlib.import_module(f"calib.commands.{args._module}")
     try:
         return int(module.run(args) or 0)
     except GaitcalError as exc:
         print(f"gaitcal {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except ModuleNotFoundError as exc:
+        # a module of the extra that the check above did not name (a partial install)
+        top = (exc.name or "").split(".")[0]
+        if top not in JAX_MODULES + DASK_MODULES:
+            raise
+        print(
+            f"gaitcal {args.command}: error: {_extra_missing(args.command, top)}", file=sys.stderr
+        )
         return 2
     except KeyboardInterrupt:
         print(f"gaitcal {args.command}: interrupted", file=sys.stderr)

@@ -128,7 +128,10 @@ def fit_subject(trials, spec: CohortSpec) -> dict:
     from pipeline.agreement.evaluate import evaluate_study
     from pipeline.params import LegParams
 
+    from ._jax import enable_x64
     from .calibrate import CalibrationSpec, calibrate, to_calibration
+
+    enable_x64()
 
     trials = tuple(trials)
     base = LegParams(zupt=spec.zupt)
@@ -197,6 +200,9 @@ def subject_task(manifest: str, subject: str, spec_json: dict) -> dict:
     Bad data becomes ``status`` = the message; an internal error says so."""
     from pipeline.io import read_manifest
 
+    from ._jax import enable_x64
+
+    enable_x64()
     spec = CohortSpec(**spec_json)
     t0 = time.perf_counter()
     record: dict = {
@@ -258,11 +264,25 @@ def _write_record(out: Path, record: dict) -> None:
     write_text_atomic(_result_path(out, record["subject"]), json.dumps(record, indent=1) + "\n")
 
 
+def _read_json(path: Path, what: str) -> dict:
+    """A JSON object this module wrote into ``--out``, or a clear refusal."""
+    try:
+        obj = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        obj = exc
+    if not isinstance(obj, dict):
+        why = f" ({obj})" if isinstance(obj, Exception) else ""
+        raise InputError(
+            f"'{path}': not readable as {what}{why}; choose another --out or pass --force to refit"
+        )
+    return obj
+
+
 def _check_settings(out: Path, manifest: Path, spec: CohortSpec, force: bool) -> None:
     settings = {"schema": SCHEMA, "study": str(manifest.resolve()), "spec": spec.to_json()}
     path = out / "cohort.json"
     if path.exists() and not force:
-        old = json.loads(path.read_text(encoding="utf-8"))
+        old = _read_json(path, "a cohort run's settings")
         if old.get("spec") != settings["spec"] or old.get("study") != settings["study"]:
             raise InputError(
                 f"'{out}': holds a cohort run with other settings ({old.get('study')}, "
@@ -309,6 +329,9 @@ def run_cohort(
     pandas.DataFrame
         The summary table (also written to ``out/summary.csv`` and ``.parquet``).
     """
+    from ._jax import enable_x64
+
+    enable_x64()
     manifest = Path(manifest)
     out = Path(out)
     if not manifest.is_file():
@@ -394,7 +417,14 @@ def _run_dask(
     try:
         if client is None:
             if scheduler is not None:
-                client = Client(scheduler)
+                try:
+                    client = Client(scheduler)
+                except (OSError, ValueError, TypeError) as exc:
+                    reason = (str(exc) or type(exc).__name__).splitlines()[0]
+                    raise InputError(
+                        f"--scheduler {scheduler}: no Dask scheduler answers there ({reason});"
+                        " check the address, or start one with dask scheduler"
+                    ) from None
             else:
                 env = worker_env(jax_cache)
                 cluster = LocalCluster(
@@ -445,7 +475,7 @@ def summary_frame(out: Path, subjects: list[str], rows: pd.DataFrame) -> pd.Data
     table = []
     for s in subjects:
         path = _result_path(out, s)
-        rec = json.loads(path.read_text(encoding="utf-8")) if path.is_file() else None
+        rec = _read_json(path, f"subject {s}'s result") if path.is_file() else None
         sub = rows[rows["subject"].str.strip() == s]
         for side in ("left", "right"):
             leg = sub[sub["side"].str.strip() == side]

@@ -39,7 +39,7 @@ __all__ = [
     "position",
 ]
 
-_G = jnp.array([0.0, 0.0, GRAVITY_M_S2])
+_G = (0.0, 0.0, GRAVITY_M_S2)  # an array at each use: made on import it could be float32
 
 
 def rotate(q, v):
@@ -51,7 +51,7 @@ def rotate(q, v):
 
 
 def earth_acceleration(q, acc):
-    return rotate(q, acc) - _G
+    return rotate(q, acc) - jnp.asarray(_G)
 
 
 def pivot_velocity(q, gyr, r_sensor_m):

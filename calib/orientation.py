@@ -12,7 +12,7 @@ __all__ = ["mahony_update", "initial_quaternion", "mahony", "gyro_bias"]
 
 
 def mahony_update(q, gyr, acc, kp, dt):
-    """One step of the runtime's ``_mahony_update`` (same algebra, same order)."""
+    """One step of the runtime's ``_mahony_step`` (same algebra, same order)."""
     w, x, y, z = q
     an = jnp.sqrt(jnp.sum(acc * acc))
     safe = jnp.where(an > 0.0, an, 1.0)

@@ -38,7 +38,7 @@ class LegParams:
         Stance when the filtered acceleration-magnitude deviation is below this.
     fs_effective_hz:
         The rate used for every dt and every filter cutoff; ``None`` means "the rate the
-        recording's own metadata gives" (see :func:`pipeline.process.resolve_rate`).
+        recording's own metadata gives" (see :func:`pipeline.study.resolve_rate`).
     scale:
         Multiplies positions (a device's scale bias).
     hp_cutoff_hz, lp_cutoff_hz:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import subprocess
 import sys
@@ -14,9 +15,17 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 SHARED_DATA = Path(os.environ.get("GAITCAL_SHARED_DATA", ROOT.parent / "shared" / "data"))
 
-# JAX tests run in float64; set before any test imports jax.
-os.environ.setdefault("JAX_ENABLE_X64", "1")
 os.environ.setdefault("XLA_FLAGS", "--xla_force_host_platform_device_count=1")
+
+
+def pytest_configure(config) -> None:
+    # JAX tests run in float64, switched on as the entry points do (calib._jax.enable_x64,
+    # not JAX_ENABLE_X64, so that subprocesses see what a user gets); before collection
+    # imports any test module. Where the calib extra is absent the JAX tests skip.
+    if importlib.util.find_spec("jax") is not None:
+        from calib._jax import enable_x64
+
+        enable_x64()
 
 
 def shared_file(relative: str) -> Path:
@@ -34,24 +43,36 @@ def rng() -> np.random.Generator:
     return np.random.default_rng(12345)
 
 
-BLOCK_JAX = textwrap.dedent(
+#: The top-level modules of the ``calib`` extra (pyproject.toml).
+CALIB_EXTRA = ("jax", "jaxlib", "equinox", "optimistix", "dask", "distributed")
+
+_BLOCK = textwrap.dedent(
     """
     import sys, importlib.abc
     class Block(importlib.abc.MetaPathFinder):
         def find_spec(self, name, path=None, target=None):
-            if name.split('.')[0] in ('jax', 'jaxlib', 'equinox', 'optimistix'):
+            if name.split('.')[0] in {blocked!r}:
                 raise ImportError('blocked: ' + name)
     sys.meta_path.insert(0, Block())
     """
 )
 
 
-def run_without_jax(code: str, timeout: float | None = None) -> subprocess.CompletedProcess:
-    """Run ``code`` in a fresh interpreter where importing JAX (or equinox, optimistix)
-    raises ImportError."""
+def run_blocking(
+    code: str, blocked: tuple[str, ...], timeout: float | None = None
+) -> subprocess.CompletedProcess:
+    """Run ``code`` in a fresh interpreter where importing any of the top-level modules
+    ``blocked`` raises ImportError (as if they were not installed)."""
+    block = _BLOCK.format(blocked=tuple(blocked))
     return subprocess.run(
-        [sys.executable, "-c", BLOCK_JAX + textwrap.dedent(code)],
+        [sys.executable, "-c", block + textwrap.dedent(code)],
         capture_output=True,
         text=True,
         timeout=timeout,
     )
+
+
+def run_without_jax(code: str, timeout: float | None = None) -> subprocess.CompletedProcess:
+    """Run ``code`` in a fresh interpreter without the ``calib`` extra: importing JAX,
+    jaxlib, equinox, optimistix, dask or distributed raises ImportError."""
+    return run_blocking(code, CALIB_EXTRA, timeout)

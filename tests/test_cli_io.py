@@ -1,4 +1,4 @@
-"""``gaitcal inspect`` and ``gaitcal convert``."""
+"""``gaitcal inspect`` and ``gaitcal convert``, and how every command reads a study."""
 
 from __future__ import annotations
 
@@ -169,3 +169,32 @@ def test_inspect_and_convert_run_without_jax(tmp_path):
     )
     res = run_without_jax(code)
     assert res.returncode == 0, res.stderr
+
+
+@pytest.mark.parametrize(
+    "command, extra",
+    [
+        ("process", ["--out", "{o}/s.csv"]),
+        ("calibrate", ["--objective", "endpoint", "--out", "{o}/c.json"]),
+        ("evaluate", ["--out", "{o}/ev"]),
+    ],
+)
+def test_commands_read_a_study_one_way(tmp_path, capsys, command, extra):
+    """Every command reads its study with pipeline.io.read_study: the same refusals with
+    the same messages (a missing file; --device with a manifest, which calibrate used to
+    ignore), exit 2, nothing written."""
+    missing = tmp_path / "none.csv"
+    argv = [command, str(missing)] + [a.format(o=tmp_path) for a in extra]
+    assert main(argv) == 2
+    assert capsys.readouterr().err == f"gaitcal {command}: error: '{missing}': no such file\n"
+    if command == "evaluate":
+        return
+    manifest = tmp_path / "m.csv"
+    manifest.write_text("subject,trial,side,imu_path,fs_nominal_hz\n", encoding="utf-8")
+    argv = [command, str(manifest), "--device", "BR7"] + [a.format(o=tmp_path) for a in extra]
+    assert main(argv) == 2
+    assert capsys.readouterr().err == (
+        f"gaitcal {command}: error: '{manifest}': --device names the device of a single"
+        " recording; a manifest names each leg's device in its device column\n"
+    )
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.csv"]

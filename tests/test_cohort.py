@@ -228,3 +228,45 @@ def test_a_record_from_before_the_edge_check_reads_not_judged(in_process, study,
     assert table.loc[others, "threshold_edge"].tolist() == (
         new.loc[new["subject"] != "C001", "threshold_edge"].tolist()
     )
+
+
+def test_unreadable_files_in_out_exit_2_naming_them(study, tmp_path, capsys):
+    """A cohort.json or a subject's result in --out that is not JSON: one line naming the
+    file and the fix (it was a JSONDecodeError traceback, exit 1)."""
+    out = tmp_path / "settings"
+    out.mkdir()
+    (out / "cohort.json").write_text("{not json", encoding="utf-8")
+    assert main(["cohort", str(study), "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(
+        f"gaitcal cohort: error: '{out / 'cohort.json'}': not readable as a cohort run's"
+        " settings (Expecting property name"
+    )
+    assert (
+        err.endswith("; choose another --out or pass --force to refit\n") and err.count("\n") == 1
+    )
+    # every subject has a result (so nothing is fitted), and the first one is empty
+    out = tmp_path / "record"
+    (out / "subjects").mkdir(parents=True)
+    for s in ("C001", "C002", "C003"):
+        (out / "subjects" / f"{s}.json").write_text("", encoding="utf-8")
+    assert main(["cohort", str(study), "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(
+        f"gaitcal cohort: error: '{out / 'subjects' / 'C001.json'}': not readable as subject"
+        " C001's result (Expecting value"
+    )
+    assert err.count("\n") == 1
+
+
+def test_a_scheduler_address_that_does_not_parse_exits_2(study, tmp_path, capsys):
+    out = tmp_path / "o"
+    assert (
+        main(["cohort", str(study), "--scheduler", "nonsense", "--out", str(out), "--quiet"]) == 2
+    )
+    err = capsys.readouterr().err
+    assert err == (
+        "gaitcal cohort: error: --scheduler nonsense: no Dask scheduler answers there (missing"
+        " port number in address 'nonsense'); check the address, or start one with dask"
+        " scheduler\n"
+    )

@@ -13,7 +13,14 @@ import numpy as np
 import pytest
 
 from pipeline.errors import InputError
-from pipeline.io import MANIFEST_COLUMNS, read_manifest, write_canonical_imu, write_manifest
+from pipeline.io import (
+    MANIFEST_COLUMNS,
+    is_manifest,
+    read_manifest,
+    read_study,
+    write_canonical_imu,
+    write_manifest,
+)
 from pipeline.types import LegRecording, MocapRecording
 from tests.conftest import shared_file
 
@@ -331,3 +338,48 @@ def test_real_qtm_file_through_the_manifest(tmp_path):
     write_manifest(rows, tmp_path / "m.csv", force=True)
     with pytest.raises(InputError, match=r"m.csv', line 2, .*100(\.0)? Hz"):
         read_manifest(tmp_path / "m.csv")
+
+
+def test_read_study_of_a_manifest_is_read_manifest(study_dir):
+    root, _, _ = study_dir
+    a, b = read_study(root / "manifest.csv"), read_manifest(root / "manifest.csv")
+    assert a.manifest == b.manifest
+    assert [(t.subject, t.trial, t.loop, t.group) for t in a.trials] == [
+        (t.subject, t.trial, t.loop, t.group) for t in b.trials
+    ]
+    for ta, tb in zip(a.trials, b.trials, strict=True):
+        for la, lb in zip(ta.legs, tb.legs, strict=True):
+            assert (la.side, la.device, la.fs_nominal_hz) == (lb.side, lb.device, lb.fs_nominal_hz)
+            np.testing.assert_array_equal(la.acc_m_s2, lb.acc_m_s2)
+
+
+def test_read_study_of_one_recording_is_a_one_leg_trial(study_dir):
+    root, _, legs = study_dir
+    path = root / "imu" / "S01_t1_left.csv"
+    study = read_study(path, side="right", fs_nominal_hz=200.0, loop=True)
+    assert study.manifest is None and len(study.trials) == 1
+    (trial,) = study.trials
+    assert (trial.subject, trial.trial, trial.loop) == ("S01_t1_left", "1", True)
+    assert trial.left is None
+    rec = trial.right
+    assert (rec.side, rec.device, rec.fs_nominal_hz) == ("right", "S01_t1_left", 200.0)
+    np.testing.assert_array_equal(rec.acc_m_s2, legs[("S01", "t1", "left")].acc_m_s2)
+    # defaults: left, no nominal rate, no loop; --device and --format as given
+    rec = read_study(path, device="BR7", fmt="canonical").trials[0].left
+    assert (rec.device, rec.fs_nominal_hz) == ("BR7", None)
+    assert read_study(path).trials[0].loop is False
+
+
+def test_read_study_refusals(study_dir):
+    root, _, _ = study_dir
+    with pytest.raises(InputError) as exc:
+        read_study(root / "absent.csv")
+    assert str(exc.value) == f"'{root / 'absent.csv'}': no such file"
+    with pytest.raises(InputError) as exc:
+        read_study(root / "manifest.csv", device="BR7")
+    assert str(exc.value) == (
+        f"'{root / 'manifest.csv'}': --device names the device of a single recording; a"
+        " manifest names each leg's device in its device column"
+    )
+    assert is_manifest(root / "manifest.csv") and not is_manifest(root / "imu" / "S01_t1_left.csv")
+    assert not is_manifest(root / "absent.csv")

@@ -226,3 +226,15 @@ def test_simulate_never_imports_jax(tmp_path):
     )
     res = run_without_jax(code, timeout=120)
     assert res.returncode == 0, res.stderr
+
+
+@pytest.mark.parametrize("scale", ["-1", "nan"])
+def test_negative_heel_strike_scale_exits_2_with_the_option(tmp_path, capsys, scale):
+    """Refused by the command with the option's name (it was a bare ValueError of the
+    simulator's TrialConfig, exit 1 with a traceback)."""
+    out = tmp_path / "x"
+    args = ["simulate", "--heel-strike-scale", scale, "--seed", "0", "--out", str(out)]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert err == f"gaitcal simulate: error: --heel-strike-scale must be >= 0, got {float(scale)}\n"
+    assert not out.exists()

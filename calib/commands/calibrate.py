@@ -60,23 +60,14 @@ def configure(p: argparse.ArgumentParser) -> None:
 
 
 def load_study(args):
-    """The study to fit: a manifest, or one recording made into a one-leg study."""
-    from pathlib import Path
-
-    from calib.commands.process import is_manifest
+    """The study to fit (:func:`pipeline.io.read_study`), with ``--trials`` applied."""
     from pipeline.errors import InputError
-    from pipeline.io import read_imu, read_manifest
-    from pipeline.types import LegRecording, Study, Trial
+    from pipeline.io import read_study
+    from pipeline.types import Study
 
-    path = Path(args.study)
-    if not path.exists():
-        raise InputError(f"'{path}': no such file")
-    if is_manifest(path):
-        study = read_manifest(path)
-    else:
-        rec = read_imu(path, side=args.side, fs_nominal_hz=args.fs, device=args.device or path.stem)
-        rec = LegRecording(**{**rec.__dict__})  # validated copy
-        study = Study((Trial(subject=rec.subject, trial="1", loop=args.loop, **{rec.side: rec}),))
+    study = read_study(
+        args.study, side=args.side, fs_nominal_hz=args.fs, device=args.device, loop=args.loop
+    )
     if args.trials:
         keep = {t.strip() for t in args.trials.split(",") if t.strip()}
         trials = tuple(t for t in study.trials if t.trial in keep)
@@ -89,6 +80,9 @@ def load_study(args):
 def run(args) -> int:
     import sys
 
+    from calib._jax import enable_x64
+
+    enable_x64()  # before the twin's modules make any array
     from calib.calibrate import CalibrationSpec, calibrate, parse_objectives, to_calibration
     from calib.report import agreement_before_after, print_fit
     from pipeline._atomic import check_writable

@@ -59,6 +59,9 @@ def configure(p: argparse.ArgumentParser) -> None:
 
 
 def run(args) -> int:
+    from calib._jax import enable_x64
+
+    enable_x64()  # before the twin's modules make any array
     from calib.calibrate import parse_objectives
     from calib.cohort import CohortSpec, run_cohort
     from pipeline.errors import InputError

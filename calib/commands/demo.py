@@ -34,7 +34,10 @@ def run(args) -> int:
     import time
     from pathlib import Path
 
+    from calib._jax import enable_x64
     from pipeline.errors import InputError
+
+    enable_x64()  # before the twin's modules make any array
 
     out = Path(args.out)
     if out.exists() and any(out.iterdir()):
@@ -62,13 +65,13 @@ def run(args) -> int:
     print(f"   wrote {manifest}")
 
     from pipeline.agreement.evaluate import evaluate_study
-    from pipeline.io import read_manifest
+    from pipeline.io import read_study
     from pipeline.params import LegParams
     from pipeline.types import Study
 
     base = LegParams(zupt="pivot" if args.mount == "shank" else "plain")
 
-    study = read_manifest(manifest)
+    study = read_study(manifest)
     names = sorted({t.trial for t in study.trials})
     fit_names, test_names = names[: len(names) // 2], names[len(names) // 2 :]
     fit = Study(tuple(t for t in study.trials if t.trial in fit_names), study.manifest)

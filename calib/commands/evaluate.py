@@ -71,14 +71,10 @@ def run(args) -> int:
     from pipeline.agreement.stats import AGREEMENT_COLUMNS
     from pipeline.calibration import read_calibration
     from pipeline.errors import InputError
-    from pipeline.io import read_manifest
+    from pipeline.io import is_manifest, read_study, study_path
     from pipeline.params import LegParams
 
-    from .process import is_manifest
-
-    path = Path(args.input)
-    if not path.exists():
-        raise InputError(f"'{path}': no such file")
+    path = study_path(args.input)
     if not is_manifest(path):
         raise InputError(
             f"'{path}': not a manifest (its header names no imu_path); evaluate"
@@ -94,7 +90,7 @@ def run(args) -> int:
     for name in ("agreement.csv", "strides.csv", "contacts.csv", "agreement.md"):
         if (out / name).exists() and not args.force:  # fail before the work
             raise InputError(f"'{out / name}': output exists; choose another --out or pass --force")
-    study = read_manifest(path)
+    study = read_study(path)
     ev = evaluate_study(
         study,
         calibration=cal,

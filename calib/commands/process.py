@@ -43,49 +43,28 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
 
 
-def is_manifest(path: Path) -> bool:
-    """A manifest is a CSV whose header names ``imu_path``."""
-    try:
-        with open(path, encoding="utf-8", errors="replace") as fh:
-            head = fh.readline()
-    except OSError:
-        return False
-    return "imu_path" in [c.strip() for c in head.split(",")]
-
-
-def load_input(args) -> tuple:
-    """A study from a manifest, or a one-trial study from a single recording."""
-    from pipeline.errors import InputError
-    from pipeline.io import read_imu, read_manifest
-    from pipeline.types import Study, Trial
-
-    path = Path(args.input)
-    if not path.exists():
-        raise InputError(f"'{path}': no such file")
-    if is_manifest(path):
-        if args.device:
-            raise InputError(
-                f"'{path}': --device names the device of a single recording; a manifest "
-                "names each leg's device in its device column"
-            )
-        return read_manifest(path)
-    rec = read_imu(path, fmt=args.fmt, side=args.side, device=args.device or path.stem)
-    return Study((Trial(subject=rec.subject, trial=rec.trial or "1", **{rec.side: rec}),))
-
-
 def run(args) -> int:
     from pipeline._atomic import atomic_path, check_writable
     from pipeline.calibration import read_calibration
+    from pipeline.errors import InputError
+    from pipeline.io import read_study
     from pipeline.params import LegParams
     from pipeline.study import process_study, strides_table, trials_table
 
+    from ..cli import first_missing
+
+    if args.ahrs == "vqf" and first_missing(("vqf",)):
+        raise InputError(
+            "--ahrs vqf needs the vqf package, which is not installed: pip install vqf"
+            " (it comes with the dev extra: pip install 'gaitcal[dev]')"
+        )
     out = check_writable(args.out, args.force)
     summary = check_writable(args.summary, args.force) if args.summary else None
     base = LegParams(ahrs=args.ahrs, zupt=args.zupt, filter_edge=args.edge)
     if args.threshold is not None:
         base = base.replace(stationary_threshold_m_s2=args.threshold)
     cal = read_calibration(args.calibration) if args.calibration else None
-    study = load_input(args)
+    study = read_study(args.input, side=args.side, fmt=args.fmt, device=args.device)
     runs = list(
         process_study(
             study,

@@ -99,6 +99,8 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--trials must be at least 1, got {args.trials}")
     if args.subjects is not None and args.subjects < 1:
         raise InputError(f"--subjects must be at least 1, got {args.subjects}")
+    if not args.heel_strike_scale >= 0.0:  # also refuses nan
+        raise InputError(f"--heel-strike-scale must be >= 0, got {args.heel_strike_scale}")
     sim = simulate_study(
         args.preset,
         seed=args.seed,

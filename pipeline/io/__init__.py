@@ -2,7 +2,8 @@
 
 IMU: :func:`read_imu` (canonical CSV, x-io NGIMU, x-io x-IMU, gaitmap) and
 :func:`write_canonical_imu`; the study manifest: :func:`read_manifest` and
-:func:`write_manifest`; the effective rate from time stamps: :func:`estimate_rate`;
+:func:`write_manifest`; a study from a manifest or a single recording, as every
+command reads one: :func:`read_study`; the effective rate from time stamps: :func:`estimate_rate`;
 shared repairs: :mod:`pipeline.io.repair`. Mocap readers live in :mod:`pipeline.io.mocap`
 (its public names are forwarded from here when that module is present).
 """
@@ -23,6 +24,9 @@ from .manifest import write_manifest as write_manifest
 from .repair import drop_exact_duplicates as drop_exact_duplicates
 from .repair import fill_gaps as fill_gaps
 from .repair import find_gaps as find_gaps
+from .study import is_manifest as is_manifest
+from .study import read_study as read_study
+from .study import study_path as study_path
 from .timing import RateEstimate as RateEstimate
 from .timing import estimate_rate as estimate_rate
 from .ximu import analyse_packet_numbers as analyse_packet_numbers
@@ -39,8 +43,11 @@ __all__ = [
     "fill_gaps",
     "find_gaps",
     "gravity_check",
+    "is_manifest",
     "read_imu",
     "read_manifest",
+    "read_study",
+    "study_path",
     "write_canonical_imu",
     "write_manifest",
 ]

@@ -37,8 +37,9 @@ import numpy as np
 from pipeline.constants import STANDARD_GRAVITY_M_S2
 
 from . import _design as D
-from ._curves import Curve
 from ._rotation import rot_y_derivs
+from .kinematics import SETTLE_PEAK, stance_pivot_state
+from .leg import FLAT, HEEL_ROCKER, SWING, TOE_ROCKER, LegModel, foot_points
 from .params import BodyGeometry, SubjectParams, TrialConfig
 
 __all__ = ["LegPlan", "WalkPlan", "LegModel", "plan_walk", "build_leg_model"]
@@ -93,8 +94,6 @@ FLOOR_IMPACT = {
 #: rings harder than a plate strapped to the shank (foot-worn recordings show heel-strike
 #: peaks of 5-8 g, shank-worn ones a few g).
 WOBBLE_GAIN = {"shank": 0.4, "foot": 0.8}
-#: Peak angular rate of the wobble (rad/s) per m/s^2 of its peak acceleration. Assumed.
-IMPACT_RATE_PER_ACC = 0.025
 
 
 @dataclass(frozen=True)
@@ -300,70 +299,6 @@ def plan_walk(subject: SubjectParams, config: TrialConfig, rng: np.random.Genera
 
 # ----------------------------------------------------------------------------- leg model
 
-#: Phase kinds of the ankle's motion.
-FLAT, HEEL_ROCKER, TOE_ROCKER, SWING = 0, 1, 2, 3
-
-
-@dataclass(frozen=True)
-class LegModel:
-    """Everything needed to evaluate one leg's sensor motion at any time.
-
-    Attributes
-    ----------
-    side, mount:
-        Leg and sensor placement.
-    geometry:
-        Segment geometry.
-    shank_pitch, shank_roll, foot_pitch:
-        Curves of the segment angles (rad).
-    ankle_x, ankle_y, ankle_z:
-        Curves of the ankle position in swing (m); outside swing the ankle follows the
-        rockers.
-    phase_start_s, phase_kind, phase_pivot_m:
-        ``(p,)`` start times, kinds (FLAT, HEEL_ROCKER, TOE_ROCKER, SWING) and ``(p, 3)``
-        final pivot points (flat: the ankle itself; rockers: the contact point).
-    phase_contact_s, phase_contact_velocity_m_s:
-        ``(p,)`` time of the initial contact that began the phase's stance and ``(p, 3)``
-        the heel's velocity then (zero for the initial standing and for swing): in stance
-        the pivot is displaced by ``v * settle_shape(t - t_contact)``.
-    sensor_offset_m:
-        Sensor centre in the segment frame (shank: x anterior, y left, z along the shank
-        from ankle to knee; foot: x forward, y left, z up).
-    mount_matrix:
-        ``(3, 3)`` columns = the sensor's axes in the segment frame.
-    settle_tau_s:
-        Time in which the floor stops the heel.
-    wobble_t_s, wobble_acc_m_s2:
-        Initial-contact times and the peak acceleration of the strap/tissue oscillation.
-    wobble_dir:
-        Earth-frame unit vector of the oscillation's initial motion.
-    wobble_freq_hz, wobble_duration_s:
-        Oscillation frequency and duration.
-    """
-
-    side: str
-    mount: str
-    geometry: BodyGeometry
-    shank_pitch: Curve
-    shank_roll: Curve
-    foot_pitch: Curve
-    ankle_x: Curve
-    ankle_y: Curve
-    ankle_z: Curve
-    phase_start_s: np.ndarray
-    phase_kind: np.ndarray
-    phase_pivot_m: np.ndarray
-    phase_contact_s: np.ndarray
-    phase_contact_velocity_m_s: np.ndarray
-    sensor_offset_m: np.ndarray
-    mount_matrix: np.ndarray
-    settle_tau_s: float
-    wobble_t_s: np.ndarray
-    wobble_acc_m_s2: np.ndarray
-    wobble_dir: np.ndarray
-    wobble_freq_hz: float
-    wobble_duration_s: float
-
 
 def _lowest_point(pitch_rad: np.ndarray, u: np.ndarray, geo: BodyGeometry) -> np.ndarray:
     """Height of the foot's lowest point relative to the ankle at swing fractions ``u``.
@@ -395,20 +330,10 @@ def mount_matrix(mount: str, side: str) -> np.ndarray:
     return np.stack([ez, -ex, -ey], axis=1)
 
 
-def foot_points(geo: BodyGeometry) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Heel contact, toe pivot and toe tip relative to the ankle, foot frame (m)."""
-    heel = np.array([-geo.heel_back_m, 0.0, -geo.ankle_height_m])
-    toe = np.array([geo.toe_pivot_m, 0.0, -geo.ankle_height_m])
-    tip = np.array([geo.toe_tip_m, 0.0, geo.toe_tip_height_m - geo.ankle_height_m])
-    return heel, toe, tip
-
-
 def build_leg_model(
     plan: WalkPlan, side: str, subject: SubjectParams, config: TrialConfig
 ) -> LegModel:
     """Turn a leg's events into curves and rocker phases (see the module docstring)."""
-    from .kinematics import SETTLE_PEAK, stance_pivot_state
-
     lp: LegPlan = plan.legs[side]
     geo = subject.geometry
     n = lp.n_swings

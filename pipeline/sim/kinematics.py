@@ -1,6 +1,6 @@
 """Exact sensor kinematics of a leg model at arbitrary times.
 
-For a :class:`~pipeline.sim.gait.LegModel` this evaluates, at any times ``t`` (true
+For a :class:`~pipeline.sim.leg.LegModel` this evaluates, at any times ``t`` (true
 seconds from the IMU's first sample):
 
 - the ankle ``A(t)``: in stance the foot rolls about a contact point (heel rocker, foot
@@ -51,7 +51,7 @@ from numpy.polynomial import Polynomial
 from pipeline.constants import GRAVITY_M_S2
 
 from ._rotation import rot_x, rot_y
-from .gait import HEEL_ROCKER, IMPACT_RATE_PER_ACC, SWING, TOE_ROCKER, LegModel, foot_points
+from .leg import HEEL_ROCKER, SWING, TOE_ROCKER, LegModel, foot_points
 
 __all__ = [
     "SensorState",
@@ -63,6 +63,9 @@ __all__ = [
     "toe_tip_height",
     "SETTLE_PEAK",
 ]
+
+#: Peak angular rate of the wobble (rad/s) per m/s^2 of its peak acceleration. Assumed.
+IMPACT_RATE_PER_ACC = 0.025
 
 #: The heel's deceleration profile: dS/du = C u^6 (1 - u)^6 with C = 13! / (6! 6!), so S
 #: rises from 0 to 1 with its first six derivatives 0 at both ends (a degree-13

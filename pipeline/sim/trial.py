@@ -11,8 +11,9 @@ from pipeline.types import LegRecording, MocapLink, ReadReport, Trial
 
 from ._rotation import matrix_to_quat
 from .device import DeviceOutput, apply_device, misalignment_matrix, sample_times_s
-from .gait import TOE_CLEARANCE_WINDOW_START, LegModel, build_leg_model, plan_walk
+from .gait import TOE_CLEARANCE_WINDOW_START, build_leg_model, plan_walk
 from .kinematics import SensorState, evaluate_leg, toe_tip_height
+from .leg import LegModel
 from .mocap import capture_box, marker_names, record_mocap
 from .params import DeviceParams, SubjectParams, TrialConfig
 

@@ -1,0 +1,141 @@
+"""calib._jax: float64 only where an entry point asks for it, a clear error where the twin
+is traced without it, and the linear recurrence's custom JVP against finite differences
+and against JAX's own derivative of the scan."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+jax = pytest.importorskip("jax")
+from calib._jax import _scan, enable_x64, linear_recurrence  # noqa: E402
+
+jnp = jax.numpy
+
+
+def _run_float32(code: str) -> subprocess.CompletedProcess:
+    """``code`` in a fresh interpreter where nothing set float64 beforehand."""
+    env = {k: v for k, v in os.environ.items() if k != "JAX_ENABLE_X64"}
+    return subprocess.run(
+        [sys.executable, "-c", textwrap.dedent(code)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=env,
+    )
+
+
+def test_importing_the_twin_leaves_x64_alone_and_tracing_it_in_float32_is_refused():
+    res = _run_float32(
+        """
+        import jax
+        import calib._jax, calib.batch, calib.calibrate, calib.cohort, calib.fit
+        import calib.integration, calib.layout, calib.objectives, calib.stance, calib.twin
+        assert jax.config.jax_enable_x64 is False, 'an import switched x64 on'
+        import jax.numpy as jnp
+        from pipeline.errors import FitError
+        from calib.stance import butter1, filtfilt
+        x = jnp.ones(64)
+        try:
+            filtfilt(butter1(5.0, 256.0, 'low'), x, 63)
+        except FitError as exc:
+            print('refused:', exc)
+        else:
+            raise AssertionError('the twin ran in float32')
+        calib._jax.enable_x64()
+        calib._jax.enable_x64()  # idempotent
+        assert jax.config.jax_enable_x64 is True
+        y = filtfilt(butter1(5.0, 256.0, 'low'), jnp.ones(64), 63)
+        assert y.dtype == jnp.float64, y.dtype
+        print('ok')
+        """
+    )
+    assert res.returncode == 0, res.stderr[-3000:]
+    lines = res.stdout.strip().splitlines()
+    assert lines[-1] == "ok"
+    assert lines[0] == (
+        "refused: the JAX twin needs float64 and JAX is in float32 here: call"
+        " calib._jax.enable_x64() before the first JAX array (or set JAX_ENABLE_X64=1)"
+    )
+
+
+def test_the_fitting_entry_points_switch_x64_on():
+    """calibrate, run_cohort, fit_subject and subject_task switch float64 on first (here
+    each then refuses its empty input)."""
+    res = _run_float32(
+        """
+        import jax
+        from pipeline.errors import GaitcalError
+
+        def fresh():
+            jax.config.update('jax_enable_x64', False)
+
+        from calib.calibrate import CalibrationSpec, calibrate
+        from calib.cohort import CohortSpec, fit_subject, run_cohort, subject_task
+        calls = {
+            'calibrate': lambda: calibrate((), CalibrationSpec({'mocap': 1.0})),
+            'run_cohort': lambda: run_cohort('/nonexistent/m.csv', CohortSpec(), '/nonexistent/o'),
+            'fit_subject': lambda: fit_subject((), CohortSpec()),
+        }
+        for name, call in calls.items():
+            fresh()
+            try:
+                call()
+            except GaitcalError:
+                pass
+            assert jax.config.jax_enable_x64 is True, name
+        fresh()
+        record = subject_task('/nonexistent/m.csv', 'S', CohortSpec().to_json())
+        assert 'no file' in record['status'] or 'no such file' in record['status'], record
+        assert jax.config.jax_enable_x64 is True, 'subject_task'
+        print('ok')
+        """
+    )
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert res.stdout.strip().endswith("ok")
+
+
+def test_enable_x64_is_idempotent():
+    enable_x64()
+    enable_x64()
+    assert jax.config.jax_enable_x64 is True
+    assert jnp.zeros(1).dtype == jnp.float64
+
+
+@pytest.mark.parametrize("reverse", [False, True])
+def test_recurrence_jvp_with_one_tangent_zero_matches_finite_differences(reverse):
+    """Tangents on alpha only and on u only: the rule gets JAX's instantiated zeros for the
+    other one, and agrees with central differences in float64."""
+    rng = np.random.default_rng(7)
+    alpha = jnp.asarray(rng.uniform(0.2, 0.95, 40))
+    u = jnp.asarray(rng.normal(size=(40, 3)))
+    d_alpha = jnp.asarray(rng.normal(size=40))
+    d_u = jnp.asarray(rng.normal(size=(40, 3)))
+    h = 1e-6
+
+    def f(a, x):
+        return linear_recurrence(a, x, reverse)
+
+    for ta, tu in ((d_alpha, jnp.zeros_like(u)), (jnp.zeros_like(alpha), d_u), (d_alpha, d_u)):
+        _, tangent = jax.jvp(f, (alpha, u), (ta, tu))
+        fd = (f(alpha + h * ta, u + h * tu) - f(alpha - h * ta, u - h * tu)) / (2 * h)
+        np.testing.assert_allclose(tangent, fd, rtol=1e-7, atol=1e-8)
+    # a tangent on u alone (alpha not differentiated at all)
+    _, tangent = jax.jvp(lambda x: f(alpha, x), (u,), (d_u,))
+    np.testing.assert_allclose(tangent, f(alpha, d_u), rtol=1e-12, atol=1e-14)  # linear in u
+
+
+@pytest.mark.parametrize("reverse", [False, True])
+def test_recurrence_jacobian_equals_jaxs_derivative_of_the_scan(reverse):
+    rng = np.random.default_rng(8)
+    alpha = jnp.asarray(rng.uniform(-0.9, 0.9, 25))
+    u = jnp.asarray(rng.normal(size=25))
+    ours = jax.jacfwd(lambda a, x: linear_recurrence(a, x, reverse), argnums=(0, 1))(alpha, u)
+    plain = jax.jacfwd(lambda a, x: _scan(a, x, reverse), argnums=(0, 1))(alpha, u)
+    for a, b in zip(ours, plain, strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-14)
