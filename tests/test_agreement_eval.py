@@ -218,6 +218,7 @@ def test_contact_lag_is_measured_against_the_true_contacts(perfect):
             assert 0.0 < np.mean(m.contact_lag_s) < 0.15
 
 
+@pytest.mark.slow
 def test_contacts_table_reports_imu_against_mocap_timing(ev):
     c = ev.contacts
     assert len(c) == len(ev.matches) == 2 * len(ev.runs)
@@ -332,6 +333,7 @@ def test_match_contacts_is_one_to_one_and_nearest_first():
     assert m.tolist() == [-1, 0, 1, -1]
 
 
+@pytest.mark.slow
 def test_command_writes_the_tables_and_figures(sim, tmp_path):
     from calib.cli import main
 
@@ -397,6 +399,7 @@ def test_evaluate_never_imports_jax(sim, tmp_path):
     assert "eps = IMU - mocap" in r.stdout and "both" in r.stdout  # the printed table
 
 
+@pytest.mark.slow
 def test_write_evaluation_refuses_before_writing(ev, tmp_path):
     (tmp_path / "strides.csv").write_text("keep me")
     with pytest.raises(InputError, match="--force"):

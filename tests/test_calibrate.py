@@ -36,6 +36,7 @@ def mocap_fit(sim):
     return calibrate(sim[1], CalibrationSpec({"mocap": 1.0}))
 
 
+@pytest.mark.slow
 def test_mocap_fit_recovers_the_effective_rates(sim, mocap_fit):
     s, _ = sim
     res = mocap_fit.result
@@ -47,6 +48,7 @@ def test_mocap_fit_recovers_the_effective_rates(sim, mocap_fit):
     assert res.cost_after < res.cost_before
 
 
+@pytest.mark.slow
 def test_export_reproduces_the_fit_in_the_runtime(sim, mocap_fit, tmp_path):
     cal = to_calibration(mocap_fit, {"test": True})
     from pipeline.calibration import read_calibration, write_calibration
@@ -67,6 +69,7 @@ def test_export_reproduces_the_fit_in_the_runtime(sim, mocap_fit, tmp_path):
     assert obj["provenance"]["settings"]["zupt"] == "plain"
 
 
+@pytest.mark.slow
 def test_endpoint_fit_anchors_the_left_device(sim):
     cal = calibrate(sim[1], CalibrationSpec({"endpoint": 1.0}))
     file = to_calibration(cal, {})
@@ -155,6 +158,7 @@ def test_logit_of_a_value_at_its_bound_is_finite():
     assert np.isfinite(z).all() and z[0] < z[1] < z[2]
 
 
+@pytest.mark.slow
 def test_padding_to_larger_slots_leaves_the_residuals_unchanged(sim):
     """A subject padded to a cohort's fixed slots (longer buffer, more contact slots)
     gives the same residuals as at its own shapes, at the start and away from it."""
@@ -176,6 +180,7 @@ def test_padding_to_larger_slots_leaves_the_residuals_unchanged(sim):
         np.testing.assert_allclose(live1, live0, rtol=0, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_a_fit_that_ends_at_a_bound_is_refitted_from_a_harder_start(sim, monkeypatch):
     """When the default annealing ends with a value at its bound, calibrate refits once
     over the fallback temperatures and says so; if that fails too, the first error
@@ -262,6 +267,7 @@ def test_pivot_radius_is_fitted_only_across_wearers_who_share_devices(sim):
         assert _radius_params(_legs(both.trials), spec, obj, []) == {}
 
 
+@pytest.mark.slow
 def test_shank_fit_with_a_pivot_radius_centres_every_wearer_leg(tmp_path):
     """Two wearers sharing a shank-mounted pair (pivot-aware update): the second wearer's
     radius is fitted, which leaves every wearer leg's mean stride error on the fitted
@@ -326,6 +332,7 @@ def test_gauss_newton_gain_in_closed_form():
     assert gauss_newton_gain(A, np.where(np.arange(30) == 3, np.nan, -b)) == np.inf
 
 
+@pytest.mark.slow
 def test_a_fit_that_does_not_converge_writes_nothing(sim, mocap_fit, tmp_path, capsys, monkeypatch):
     """A fit stopped far from a stationary point (one solver step per solve) is an error
     with the gain it left, from the API and the command line (exit 2, no file); the
@@ -346,6 +353,7 @@ def test_a_fit_that_does_not_converge_writes_nothing(sim, mocap_fit, tmp_path, c
     assert mocap_fit.result.converged and mocap_fit.result.gain <= CONVERGED_GAIN
 
 
+@pytest.mark.slow
 def test_a_threshold_at_an_edge_of_the_cost_is_named(mocap_fit):
     """The healthy pair's determined threshold: its cost 2 SE either side rises less than the
     fit's Gauss-Newton quadratic, so no edge and no note. Five times its standard error

@@ -70,6 +70,7 @@ def assert_same_numbers(a: dict[str, dict], b: dict[str, dict]) -> None:
                     assert v == pytest.approx(rb[when][side][k], abs=1e-9, rel=0), (s, when, k)
 
 
+@pytest.mark.slow
 def test_bad_subject_is_recorded_and_the_others_finish(in_process, study):
     recs = records(in_process)
     assert sorted(recs) == ["C001", "C002", "C003"]
@@ -100,6 +101,7 @@ def test_bad_subject_is_recorded_and_the_others_finish(in_process, study):
     )
 
 
+@pytest.mark.slow
 def test_local_cluster_loses_a_worker_mid_run_and_gives_the_same_numbers(
     in_process, study, tmp_path
 ):
@@ -141,6 +143,7 @@ def test_local_cluster_loses_a_worker_mid_run_and_gives_the_same_numbers(
     assert_same_numbers(records(in_process), recs)
 
 
+@pytest.mark.slow
 def test_interrupted_run_resumes_skips_finished_subjects_and_matches(in_process, study, tmp_path):
     out = tmp_path / "resumed"
 
@@ -177,6 +180,7 @@ def test_interrupted_run_resumes_skips_finished_subjects_and_matches(in_process,
     assert again == []
 
 
+@pytest.mark.slow
 def test_other_settings_in_the_same_folder_are_refused(in_process, study, tmp_path, capsys):
     out = tmp_path / "copy"
     shutil.copytree(in_process, out)
@@ -208,6 +212,7 @@ def test_bad_input_exits_2(tmp_path, capsys):
     assert not (tmp_path / "o2").exists() and not (tmp_path / "o3").exists()
 
 
+@pytest.mark.slow
 def test_a_record_from_before_the_edge_check_reads_not_judged(in_process, study, tmp_path):
     """A subject record written before the edge check (no "edges") is summarised as
     "not judged", never as "none"."""

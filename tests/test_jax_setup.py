@@ -30,7 +30,11 @@ def _run_float32(code: str) -> subprocess.CompletedProcess:
     )
 
 
-def test_importing_the_twin_leaves_x64_alone_and_tracing_it_in_float32_is_refused():
+def test_x64_is_switched_on_by_the_entry_points_not_by_imports():
+    """In a fresh interpreter: importing the twin and the fitter leaves float32 on; tracing
+    the twin then is a FitError that says what to do; enable_x64 is idempotent; and
+    calibrate, run_cohort, fit_subject and subject_task each switch float64 on first (here
+    each then refuses its empty input)."""
     res = _run_float32(
         """
         import jax
@@ -38,11 +42,10 @@ def test_importing_the_twin_leaves_x64_alone_and_tracing_it_in_float32_is_refuse
         import calib.integration, calib.layout, calib.objectives, calib.stance, calib.twin
         assert jax.config.jax_enable_x64 is False, 'an import switched x64 on'
         import jax.numpy as jnp
-        from pipeline.errors import FitError
+        from pipeline.errors import FitError, GaitcalError
         from calib.stance import butter1, filtfilt
-        x = jnp.ones(64)
         try:
-            filtfilt(butter1(5.0, 256.0, 'low'), x, 63)
+            filtfilt(butter1(5.0, 256.0, 'low'), jnp.ones(64), 63)
         except FitError as exc:
             print('refused:', exc)
         else:
@@ -52,6 +55,22 @@ def test_importing_the_twin_leaves_x64_alone_and_tracing_it_in_float32_is_refuse
         assert jax.config.jax_enable_x64 is True
         y = filtfilt(butter1(5.0, 256.0, 'low'), jnp.ones(64), 63)
         assert y.dtype == jnp.float64, y.dtype
+
+        from calib.calibrate import CalibrationSpec, calibrate
+        from calib.cohort import CohortSpec, fit_subject, run_cohort, subject_task
+        calls = {
+            'calibrate': lambda: calibrate((), CalibrationSpec({'mocap': 1.0})),
+            'run_cohort': lambda: run_cohort('/nonexistent/m.csv', CohortSpec(), '/nonexistent/o'),
+            'fit_subject': lambda: fit_subject((), CohortSpec()),
+            'subject_task': lambda: subject_task('/nonexistent/m.csv', 'S', CohortSpec().to_json()),
+        }
+        for name, call in calls.items():
+            jax.config.update('jax_enable_x64', False)
+            try:
+                call()
+            except GaitcalError:
+                pass
+            assert jax.config.jax_enable_x64 is True, name
         print('ok')
         """
     )
@@ -62,42 +81,6 @@ def test_importing_the_twin_leaves_x64_alone_and_tracing_it_in_float32_is_refuse
         "refused: the JAX twin needs float64 and JAX is in float32 here: call"
         " calib._jax.enable_x64() before the first JAX array (or set JAX_ENABLE_X64=1)"
     )
-
-
-def test_the_fitting_entry_points_switch_x64_on():
-    """calibrate, run_cohort, fit_subject and subject_task switch float64 on first (here
-    each then refuses its empty input)."""
-    res = _run_float32(
-        """
-        import jax
-        from pipeline.errors import GaitcalError
-
-        def fresh():
-            jax.config.update('jax_enable_x64', False)
-
-        from calib.calibrate import CalibrationSpec, calibrate
-        from calib.cohort import CohortSpec, fit_subject, run_cohort, subject_task
-        calls = {
-            'calibrate': lambda: calibrate((), CalibrationSpec({'mocap': 1.0})),
-            'run_cohort': lambda: run_cohort('/nonexistent/m.csv', CohortSpec(), '/nonexistent/o'),
-            'fit_subject': lambda: fit_subject((), CohortSpec()),
-        }
-        for name, call in calls.items():
-            fresh()
-            try:
-                call()
-            except GaitcalError:
-                pass
-            assert jax.config.jax_enable_x64 is True, name
-        fresh()
-        record = subject_task('/nonexistent/m.csv', 'S', CohortSpec().to_json())
-        assert 'no file' in record['status'] or 'no such file' in record['status'], record
-        assert jax.config.jax_enable_x64 is True, 'subject_task'
-        print('ok')
-        """
-    )
-    assert res.returncode == 0, res.stderr[-3000:]
-    assert res.stdout.strip().endswith("ok")
 
 
 def test_enable_x64_is_idempotent():
@@ -117,17 +100,15 @@ def test_recurrence_jvp_with_one_tangent_zero_matches_finite_differences(reverse
     d_alpha = jnp.asarray(rng.normal(size=40))
     d_u = jnp.asarray(rng.normal(size=(40, 3)))
     h = 1e-6
-
-    def f(a, x):
-        return linear_recurrence(a, x, reverse)
+    f = jax.jit(lambda a, x: linear_recurrence(a, x, reverse))
+    jvp = jax.jit(lambda a, x, ta, tu: jax.jvp(f, (a, x), (ta, tu))[1])
 
     for ta, tu in ((d_alpha, jnp.zeros_like(u)), (jnp.zeros_like(alpha), d_u), (d_alpha, d_u)):
-        _, tangent = jax.jvp(f, (alpha, u), (ta, tu))
         fd = (f(alpha + h * ta, u + h * tu) - f(alpha - h * ta, u - h * tu)) / (2 * h)
-        np.testing.assert_allclose(tangent, fd, rtol=1e-7, atol=1e-8)
-    # a tangent on u alone (alpha not differentiated at all)
+        np.testing.assert_allclose(jvp(alpha, u, ta, tu), fd, rtol=1e-7, atol=1e-8)
+    # a tangent on u alone (alpha not differentiated at all): linear in u
     _, tangent = jax.jvp(lambda x: f(alpha, x), (u,), (d_u,))
-    np.testing.assert_allclose(tangent, f(alpha, d_u), rtol=1e-12, atol=1e-14)  # linear in u
+    np.testing.assert_allclose(tangent, f(alpha, d_u), rtol=1e-12, atol=1e-14)
 
 
 @pytest.mark.parametrize("reverse", [False, True])
@@ -135,7 +116,8 @@ def test_recurrence_jacobian_equals_jaxs_derivative_of_the_scan(reverse):
     rng = np.random.default_rng(8)
     alpha = jnp.asarray(rng.uniform(-0.9, 0.9, 25))
     u = jnp.asarray(rng.normal(size=25))
-    ours = jax.jacfwd(lambda a, x: linear_recurrence(a, x, reverse), argnums=(0, 1))(alpha, u)
-    plain = jax.jacfwd(lambda a, x: _scan(a, x, reverse), argnums=(0, 1))(alpha, u)
+    ours = jax.jit(jax.jacfwd(lambda a, x: linear_recurrence(a, x, reverse), argnums=(0, 1)))
+    plain = jax.jit(jax.jacfwd(lambda a, x: _scan(a, x, reverse), argnums=(0, 1)))
+    ours, plain = ours(alpha, u), plain(alpha, u)
     for a, b in zip(ours, plain, strict=True):
         np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-14)

@@ -166,6 +166,7 @@ def _stance_pattern(n_stance, n_move, n_cycles):
     return np.r_[np.tile(seg, n_cycles), np.ones(n_stance, bool)]
 
 
+@pytest.mark.slow
 def test_integration_accelerate_decelerate_gives_known_displacement():
     """+A for half of each moving period, -A for the other half: v returns to 0 exactly;
     the Euler sums give x = A dt^2 h^2 per period (h samples per half)."""

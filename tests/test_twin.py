@@ -105,6 +105,7 @@ def sim_batch():
     return cases
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("zupt", ["pivot", "plain"])
 def test_parity_on_simulated_studies(sim_batch, zupt):
     cases = [c for c in sim_batch if c[3].zupt == zupt]
@@ -211,6 +212,7 @@ def _flat(out):
     )
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("temperature", [0.2, 0.05, 0.02])
 def test_gradients_match_finite_differences(small_batch, temperature):
     b = small_batch
@@ -234,6 +236,7 @@ def test_gradients_match_finite_differences(small_batch, temperature):
         assert np.abs(J[:, k] - fd).max() < 1e-4 * scale, (k, temperature)
 
 
+@pytest.mark.slow
 def test_pivot_radius_column_matches_finite_differences():
     """With the pivot-aware update and a fourth value per leg (the radius), the Jacobian's
     four columns against central differences; the radius column is nonzero, and equal
@@ -276,6 +279,7 @@ def test_pivot_radius_column_matches_finite_differences():
     assert np.abs(_flat(same) - _flat(three)).max() < 1e-12
 
 
+@pytest.mark.slow
 def test_threshold_gradient_is_nonzero_at_operating_temperature(small_batch):
     b = small_batch
     x, index = _small_x()
@@ -284,6 +288,7 @@ def test_threshold_gradient_is_nonzero_at_operating_temperature(small_batch):
     assert np.abs(g).max() > 1e-3  # metres of stride per m/s^2 of threshold
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", ["no stance", "all stance", "large threshold"])
 def test_edge_cases_are_finite(small_batch, case):
     b = small_batch
@@ -294,6 +299,7 @@ def test_edge_cases_are_finite(small_batch, case):
         assert np.isfinite(np.asarray(leaf, dtype=float)).all(), case
 
 
+@pytest.mark.slow
 def test_single_stride_and_padded_slots_are_finite():
     params = LegParams()
     one = _walk(n_strides=2, seed=3)
@@ -311,6 +317,7 @@ def test_single_stride_and_padded_slots_are_finite():
     assert abs(float(hard.length_m[0, 0]) - ref.strides.length_m[0]) < 1e-6
 
 
+@pytest.mark.slow
 def test_strapdown_equals_the_stages_one_after_another(small_batch):
     """The fused scan (AHRS, gravity removal, velocity recurrence) against the stage
     functions run in turn, with their derivatives; and the AHRS start against the
