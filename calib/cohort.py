@@ -266,15 +266,13 @@ def _write_record(out: Path, record: dict) -> None:
 
 def _read_json(path: Path, what: str) -> dict:
     """A JSON object this module wrote into ``--out``, or a clear refusal."""
+    fix = "choose another --out or pass --force to refit"
     try:
         obj = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        obj = exc
+        raise InputError(f"'{path}': not readable as {what} ({exc}); {fix}") from None
     if not isinstance(obj, dict):
-        why = f" ({obj})" if isinstance(obj, Exception) else ""
-        raise InputError(
-            f"'{path}': not readable as {what}{why}; choose another --out or pass --force to refit"
-        )
+        raise InputError(f"'{path}': not readable as {what} (not a JSON object); {fix}")
     return obj
 
 
