@@ -13,6 +13,7 @@ from pipeline.errors import FitError, InputError
 from pipeline.types import Study, Trial
 
 from .._bounded import logit_bounded, sigmoid_bounded
+from .._jax import enable_x64
 from ..fit import (
     DEFAULT_TEMPERATURES,
     FALLBACK_TEMPERATURES,
@@ -42,6 +43,7 @@ class _AtBound(FitError):
 
 def calibrate(study: Study | tuple[Trial, ...], spec: CalibrationSpec) -> Calibrated:
     """Fit the study; see :mod:`calib.calibrate`."""
+    enable_x64()
     trials = study.trials if isinstance(study, Study) else tuple(study)
     setup = initial_problem(trials, spec)
     if spec.temperatures is not None:

@@ -19,7 +19,7 @@ from pipeline.params import LegParams
 from pipeline.process import LegResult, process_leg
 from pipeline.types import Trial
 
-from .._jax import jnp
+from .._jax import enable_x64, jnp
 from ..batch import Batch, LegKey, batch_outputs, build_batch, round_up
 from ..fit import FitProblem, Param
 from .params import leg_inputs, leg_params, make_params
@@ -159,6 +159,7 @@ def initial_problem(
     FitError
         Where the study has no legs, too few strides, or nothing for an objective.
     """
+    enable_x64()
     legs = leg_inputs(trials)
     if not legs:
         raise FitError("the study has no leg recordings to fit")
