@@ -351,6 +351,7 @@ def _counting_residual_fn():
     import jax
 
     from calib import fit as F
+    from calib.batch import leg_values
     from calib.objectives import residuals
     from calib.twin import batch_differentiable
 
@@ -380,7 +381,9 @@ def _counting_residual_fn():
             args
         )
         vals = F._values(init, lo, hi, free_idx, u)
-        return counted(data, vals[index], vals[rate_idx], targets, temperature, settings, weights)
+        return counted(
+            data, leg_values(vals, index), vals[rate_idx], targets, temperature, settings, weights
+        )
 
     return fn
 

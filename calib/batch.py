@@ -5,7 +5,8 @@ Every leg of a batch has the same buffer length and contact slots (padding with 
 see :mod:`calib.layout`), so one compiled function serves every batch of that shape and
 a leg's numbers never depend on which other legs share its batch. Fitted values enter as
 a flat vector ``x`` with an index map ``(L, 3)`` from each leg's (threshold, rate, scale)
-into ``x`` (``(L, 4)`` with a pivot radius): shared and per-leg parameters are the same code.
+into ``x`` (``(L, 4)`` with a pivot radius): shared and per-leg parameters are the same
+code. :func:`leg_values` turns the two into the twin's named :class:`LegValues`.
 """
 
 from __future__ import annotations
@@ -19,11 +20,20 @@ import numpy as np
 from pipeline.params import LegParams
 from pipeline.types import LegRecording
 
-from ._jax import jnp
 from .layout import LegData, build_leg, stack_legs
-from .twin import TwinSettings, batch_differentiable, batch_forward, settings_from
+from .process import LegValues, TwinSettings, settings_from
+from .twin import batch_differentiable, batch_forward
 
-__all__ = ["LegKey", "Batch", "build_batch", "batch_outputs", "batch_jacobian", "round_up"]
+__all__ = [
+    "LegKey",
+    "Batch",
+    "build_batch",
+    "LegValues",
+    "leg_values",
+    "batch_outputs",
+    "batch_jacobian",
+    "round_up",
+]
 
 
 @dataclass(frozen=True)
@@ -91,14 +101,30 @@ def build_batch(
     return Batch(stack_legs(data), tuple(keys), settings.pop(), np.asarray(fs_build))
 
 
-def _thetas(x, index):
-    return x[index]
+def leg_values(x, index) -> LegValues:
+    """The named values of every leg from the fit's parameter vector.
+
+    Parameters
+    ----------
+    x:
+        ``(P,)`` physical values of the parameters.
+    index:
+        ``(L, 3)`` int: each leg's threshold, rate and scale in ``x``; ``(L, 4)`` with
+        the pivot radius last, where it is fitted.
+
+    Returns
+    -------
+    LegValues
+        ``(L,)`` arrays; ``pivot_radius_m`` is ``None`` for a three-column ``index``.
+    """
+    radius = x[index[:, 3]] if index.shape[1] > 3 else None
+    return LegValues(x[index[:, 0]], x[index[:, 1]], x[index[:, 2]], radius)
 
 
 @partial(jax.jit, static_argnames=("settings",))
 def batch_outputs(data: LegData, x, index, temperature_m_s2, settings: TwinSettings):
-    """Stride and endpoint outputs of every leg; ``x[index]`` is ``(L, 3)`` or ``(L, 4)``."""
-    return batch_forward(data, _thetas(x, index), temperature_m_s2, settings).strides
+    """Stride and endpoint outputs of every leg at :func:`leg_values` ``(x, index)``."""
+    return batch_forward(data, leg_values(x, index), temperature_m_s2, settings).strides
 
 
 @partial(jax.jit, static_argnames=("settings",))
@@ -110,12 +136,8 @@ def batch_jacobian(data: LegData, x, index, temperature_m_s2, settings: TwinSett
     """
 
     def f(xx):
-        out = batch_differentiable(data, _thetas(xx, index), temperature_m_s2, settings)
+        out = batch_differentiable(data, leg_values(xx, index), temperature_m_s2, settings)
         return out, out
 
     jac, value = jax.jacfwd(f, has_aux=True)(x)
     return value, jac
-
-
-def as_array(x) -> jnp.ndarray:
-    return jnp.asarray(x, dtype=jnp.float64)

@@ -23,7 +23,7 @@ import numpy as np
 import optimistix as optx
 
 from ._jax import jnp
-from .batch import Batch
+from .batch import Batch, leg_values
 from .objectives import Targets, residuals, weight_vector
 from .twin import batch_differentiable
 
@@ -180,7 +180,7 @@ def _values(init, lo, hi, free_idx, u):
 def _residual_fn(u, args):
     (data, targets, init, lo, hi, free_idx, index, rate_idx, temperature, settings, weights) = args
     vals = _values(init, lo, hi, free_idx, u)
-    out = batch_differentiable(data, vals[index], temperature, settings)
+    out = batch_differentiable(data, leg_values(vals, index), temperature, settings)
     return residuals(out, data.stride_mask, vals[rate_idx], targets, weights)
 
 
