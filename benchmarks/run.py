@@ -211,7 +211,7 @@ def bench_twin():
     index = jnp.asarray([[0, 2, 4] if k.side == "left" else [1, 3, 5] for k in b.keys])
     n_strides = int(np.asarray(b.data.stride_mask).sum())
     print(
-        f"[twin] paper preset: {b.n_legs} legs, buffer {b.data.acc.shape[1]} samples, "
+        f"[twin] paper preset: {b.n_legs} legs, buffer {b.data.acc_m_s2.shape[1]} samples, "
         f"{n_strides} strides; Jacobian of every stride length (and endpoint) with respect "
         "to the pair's 6 parameters, temperature 0.02 m/s^2"
     )

@@ -17,6 +17,7 @@ from functools import partial
 import jax
 import numpy as np
 
+from pipeline.errors import FitError
 from pipeline.params import LegParams
 from pipeline.types import LegRecording
 
@@ -77,10 +78,13 @@ def build_batch(
     caller), so that batches of fewer legs keep the compiled shape.
     """
     if not legs:
-        raise ValueError("no legs to batch")
+        raise FitError("no legs to batch: the study has no leg recordings to fit")
     settings = {settings_from(p) for _, _, _, p in legs}
     if len(settings) != 1:
-        raise ValueError("every leg of a batch needs the same non-fitted settings")
+        raise FitError(
+            "every leg of a batch needs the same non-fitted settings, got "
+            + "; ".join(str(dict(s._asdict())) for s in sorted(settings))
+        )
     from pipeline.process import process_leg
 
     n_max = max(rec.n_samples for _, rec, _, _ in legs)

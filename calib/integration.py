@@ -14,12 +14,17 @@ When every ``w`` is 0 or 1 this is the runtime's removal exactly: within a movin
 ``[s, e)``, ``c = j + 1``, ``L = e - s`` and ``E = u[e-1] - vref[e]``; a final period
 that no stance closes keeps ``E = 0`` (left uncorrected, as the runtime does).
 
-:func:`integrate` is the stage as the runtime has it. :func:`strapdown` runs the AHRS,
-the removal of gravity and the forward recurrences of ``u`` and ``c`` in one scan (what
-the twin evaluates: it never stores the orientation), and :func:`remove_drift` finishes.
+:func:`integrate` is the stage as the runtime has it, on the earth-frame acceleration.
+:func:`strapdown` is the stage the twin runs: the AHRS (:func:`calib.orientation.mahony`),
+the removal of gravity, the stance velocity and the forward recurrences of ``u`` and
+``c`` in one scan with its own JVP (it never stores the orientation or its tangents),
+then the drift removal and the position; it equals
+:func:`calib.orientation.estimate_orientation` followed by :func:`integrate`.
 """
 
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import jax
 from jax.custom_derivatives import SymbolicZero
@@ -27,17 +32,41 @@ from jax.custom_derivatives import SymbolicZero
 from pipeline.constants import GRAVITY_M_S2
 
 from ._jax import jnp, linear_recurrence
-from .orientation import mahony_update
+from .orientation import mahony_step
 
 __all__ = [
+    "IntegrationResult",
+    "IntegrationInfo",
     "rotate",
     "earth_acceleration",
     "pivot_velocity",
     "integrate",
     "strapdown",
+    "position_per_radius",
     "remove_drift",
     "position",
 ]
+
+
+class IntegrationResult(NamedTuple):
+    """As :class:`pipeline.integration.IntegrationResult`, without ``open_end``: a final
+    moving period that no stance closes is left uncorrected by the soft removal itself
+    (its flags are the runtime's, fixed with the structure)."""
+
+    velocity_m_s: jnp.ndarray
+    """``(N, 3)`` drift-corrected earth-frame velocity."""
+    position_m: jnp.ndarray
+    """``(N, 3)`` earth-frame position (scaled), starting at 0."""
+
+
+class IntegrationInfo(NamedTuple):
+    """Intermediate values of :func:`strapdown` that :func:`position_per_radius` reuses."""
+
+    samples_since_stance: jnp.ndarray
+    """``(N,)`` the soft count ``c`` (module docstring)."""
+    stance_velocity_m_s: jnp.ndarray
+    """``(N, 3)`` the velocity held in stance, ``vref`` (zero for the plain update)."""
+
 
 _G = jnp.array([0.0, 0.0, GRAVITY_M_S2])
 
@@ -50,30 +79,46 @@ def rotate(q, v):
     return v + w * t + jnp.cross(u, t)
 
 
-def earth_acceleration(q, acc):
-    return rotate(q, acc) - _G
+def earth_acceleration(q, acc_m_s2):
+    """Earth-frame acceleration with gravity removed, ``(N, 3)`` m/s^2."""
+    return rotate(q, acc_m_s2) - _G
 
 
-def pivot_velocity(q, gyr, r_sensor_m):
-    return rotate(q, jnp.cross(gyr, r_sensor_m))
+def pivot_velocity(q, gyr_rad_s, r_sensor_m):
+    """Earth-frame velocity of the sensor rotating about a fixed pivot, ``R (omega x r)``."""
+    return rotate(q, jnp.cross(gyr_rad_s, r_sensor_m))
 
 
-def integrate(acc_earth, weight, fs_hz, valid, *, scale=1.0, stance_velocity=None):
-    """Soft ZUPT integration; returns ``(velocity, position)``, each ``(N, 3)``.
+def integrate(acc_earth_m_s2, stance, fs_hz, *, valid, scale, stance_velocity_m_s=None):
+    """Soft ZUPT integration with linear drift removal.
 
-    ``valid`` masks padding: past the last valid sample the drift scan starts open.
+    Parameters
+    ----------
+    acc_earth_m_s2:
+        ``(N, 3)`` earth-frame acceleration, gravity removed.
+    stance:
+        ``(N,)`` soft stance weight in ``[0, 1]``.
+    fs_hz:
+        The rate used for dt.
+    valid:
+        ``(N,)`` bool, the leg's samples (not padding): past the last one the drift scan
+        starts open.
+    scale:
+        Multiplies the positions.
+    stance_velocity_m_s:
+        ``(N, 3)`` velocity to hold in stance (zero when ``None``).
     """
     dt = 1.0 / fs_hz
-    vref = jnp.zeros_like(acc_earth) if stance_velocity is None else stance_velocity
-    w = weight[:, None]
-    a_in = acc_earth.at[0].set(0.0)  # the runtime starts integrating at t = 1
+    vref = jnp.zeros_like(acc_earth_m_s2) if stance_velocity_m_s is None else stance_velocity_m_s
+    w = stance[:, None]
+    a_in = acc_earth_m_s2.at[0].set(0.0)  # the runtime starts integrating at t = 1
     # u (3 components) and c share the recurrence coefficient: one scan for both
     uc = linear_recurrence(
-        1.0 - weight,
-        jnp.concatenate([(1.0 - w) * a_in * dt + w * vref, (1.0 - weight)[:, None]], axis=1),
+        1.0 - stance,
+        jnp.concatenate([(1.0 - w) * a_in * dt + w * vref, (1.0 - stance)[:, None]], axis=1),
     )
-    v = remove_drift(uc[:, :3], uc[:, 3], weight, vref, valid)
-    return v, position(v, dt, scale)
+    v = remove_drift(uc[:, :3], uc[:, 3], stance, vref, valid)
+    return IntegrationResult(v, position(v, dt, scale))
 
 
 def remove_drift(u, c, weight, vref, valid):
@@ -101,7 +146,7 @@ def position(v, dt, scale=1.0):
 def _strapdown_step(carry, inp, dt, kp_stance, kp_motion, pivot_r):
     q, u, c = carry
     g, a, w, integrating = inp
-    q = mahony_update(q, g, a, w * kp_stance + (1.0 - w) * kp_motion, dt)
+    q = mahony_step(q, g, a, w * kp_stance + (1.0 - w) * kp_motion, dt)
     a_e = earth_acceleration(q, a) * integrating
     c = (1.0 - w) * (c + 1.0)
     if pivot_r is None:  # plain update: the stance velocity is zero (not stored)
@@ -166,13 +211,69 @@ def _strapdown_jvp(primals, tangents):
 _strapdown.defjvp(_strapdown_jvp, symbolic_zeros=True)
 
 
-def strapdown(q0, gyr, acc, weight, fs_hz, *, kp_stance, kp_motion, pivot_r=None):
-    """The AHRS from ``q0`` (``gyr`` bias-corrected) and the forward velocity recurrence
-    in one scan; returns ``(u, c, vref)`` for :func:`remove_drift`.
+def strapdown(
+    acc_m_s2,
+    gyr_rad_s,
+    fs_hz,
+    stance,
+    *,
+    q_init,
+    kp_stance,
+    kp_motion,
+    valid,
+    scale,
+    pivot_r_m=None,
+):
+    """Orientation and ZUPT integration in one scan: the twin's stage from the sensor
+    frame to positions.
 
     Equal to :func:`calib.orientation.mahony`, :func:`earth_acceleration`,
-    :func:`pivot_velocity` and the first recurrence of :func:`integrate` run one after
-    another (tested), without storing the orientation and its tangents.
+    :func:`pivot_velocity` and :func:`integrate` run one after another (tested, with
+    their derivatives), without storing the orientation and its tangents.
+
+    Parameters
+    ----------
+    acc_m_s2, gyr_rad_s:
+        ``(N, 3)`` sensor-frame specific force and bias-corrected angular rate.
+    fs_hz:
+        The rate used for every dt.
+    stance:
+        ``(N,)`` soft stance weight.
+    q_init:
+        ``(4,)`` the AHRS's start (:func:`calib.orientation.initial_orientation`).
+    kp_stance, kp_motion:
+        The AHRS's gains, blended by the weight.
+    valid, scale:
+        As :func:`integrate`.
+    pivot_r_m:
+        ``(3,)`` ankle-to-sensor vector (sensor frame) of the pivot-aware update, or
+        ``None`` for the plain update.
+
+    Returns
+    -------
+    IntegrationResult, IntegrationInfo
     """
-    out = _strapdown(q0, gyr, acc, weight, 1.0 / fs_hz, kp_stance, kp_motion, pivot_r)
-    return out if pivot_r is not None else (*out, jnp.zeros_like(out[0]))
+    out = _strapdown(
+        q_init, gyr_rad_s, acc_m_s2, stance, 1.0 / fs_hz, kp_stance, kp_motion, pivot_r_m
+    )
+    u, c, vref = out if pivot_r_m is not None else (*out, jnp.zeros_like(out[0]))
+    v = remove_drift(u, c, stance, vref, valid)
+    return (
+        IntegrationResult(v, position(v, 1.0 / fs_hz, scale)),
+        IntegrationInfo(c, vref),
+    )
+
+
+def position_per_radius(info: IntegrationInfo, stance, fs_hz, *, valid, scale, radius_m):
+    """Derivative of :func:`strapdown`'s positions with respect to the pivot radius,
+    ``(N, 3)`` m per m.
+
+    The orientation and the stance weights do not depend on the radius, and the stance
+    velocity is linear in it: the velocity, its drift removal and the position are affine
+    in the radius, so their derivative is the same integration run on the stance
+    velocity per metre of radius alone (no acceleration).
+    """
+    vref1 = info.stance_velocity_m_s / radius_m
+    u1 = linear_recurrence(1.0 - stance, stance[:, None] * vref1)
+    v1 = remove_drift(u1, info.samples_since_stance, stance, vref1, valid)
+    return position(v1, 1.0 / fs_hz, scale)

@@ -3,15 +3,12 @@
 Structure is fixed when a study is built (array shapes, the initial rest, the initial
 contacts that the runtime detector finds, the edge extension of the stance filters);
 everything that is fitted (threshold, effective rate, scale) stays a traced number, so a
-new value never recompiles. Legs of different lengths share one buffer length ``m``
+new value never recompiles. Legs of different lengths share one buffer length ``N``
 through padding and masks, so that trials can be ``vmap``-ed.
 
-Buffer layout per leg (``P`` = edge extension length, ``n`` valid samples)::
-
-    [ P extension | n samples | P extension | padding ... ]   length m = P + N + P
-
-The IMU arrays (``acc``, ``gyr``) are stored without the leading extension: sample ``t``
-of the recording is index ``t``; padding is a sensor at rest (no NaN can arise there).
+The IMU arrays are ``N`` samples: sample ``t`` of the recording is index ``t``, and
+padding is a sensor at rest (no NaN can arise there). The stance filters run on a buffer
+of ``P + N + P`` with the runtime's edge extension (:mod:`calib.stance`).
 """
 
 from __future__ import annotations
@@ -21,80 +18,42 @@ from typing import NamedTuple
 import numpy as np
 
 from pipeline.constants import GRAVITY_M_S2
+from pipeline.errors import FitError
+from pipeline.orientation import initial_quaternion, initial_rest
 from pipeline.params import LegParams
-from pipeline.process import process_leg
-from pipeline.stance import REST_PADLEN, rest_level
+from pipeline.process import pivot_vector, process_leg
+from pipeline.stance import PADLEN, rest_level
 
 from ._jax import jnp
+from .events import contact_slots
+from .orientation import InitialRest
+from .stance import StanceEdges, extension
 
-__all__ = ["Extension", "LegData", "build_leg", "stack_legs", "pad_length"]
-
-
-class Extension(NamedTuple):
-    """A linear rule that fills the extension samples of a buffer from its valid part:
-    ``out[t] = ca[t] * r[ia[t]] + cb[t] * r[ib[t]] + c0[t]`` (identity on valid samples)."""
-
-    ia: np.ndarray
-    ib: np.ndarray
-    ca: np.ndarray
-    cb: np.ndarray
-    c0: np.ndarray
-    end_ext: np.ndarray  # scalar int: index of the last extension sample
-
-    def extend(self, r):
-        return self.ca * r[self.ia] + self.cb * r[self.ib] + self.c0
-
-
-def pad_length(edge: str) -> int:
-    return {"rest": REST_PADLEN, "matlab": 3, "scipy": 6}[edge]
-
-
-def _extension(n: int, m: int, edge: str, level: float | None) -> Extension:
-    p = pad_length(edge)
-    t = np.arange(m)
-    ia = t.copy()
-    ib = t.copy()
-    ca = np.ones(m)
-    cb = np.zeros(m)
-    c0 = np.zeros(m)
-    first, last = p, p + n - 1
-    if edge == "rest":
-        outside = (t < p) | (t > last)
-        ca[outside] = 0.0
-        c0[outside] = level
-        ia[outside] = first
-        ib[outside] = first
-    else:
-        p = min(p, n - 1)
-        for j in range(p):  # start: 2 x[0] - x[p - j]
-            ia[j], ca[j], ib[j], cb[j] = first, 2.0, first + p - j, -1.0
-        for j in range(m - last - 1):  # end: 2 x[n-1] - x[n-2-j], repeated past the pad
-            k = min(j, p - 1)
-            ia[last + 1 + j], ca[last + 1 + j] = last, 2.0
-            ib[last + 1 + j], cb[last + 1 + j] = last - 1 - k, -1.0
-    return Extension(ia, ib, ca, cb, c0, np.asarray(last + pad_length(edge)))
+__all__ = ["LegData", "build_leg", "stack_legs"]
 
 
 class LegData(NamedTuple):
-    """One leg, padded to buffer length; stackable along a leading axis."""
+    """One leg, padded to buffer length ``N``; stackable along a leading axis."""
 
-    acc: np.ndarray  # (N, 3) m/s^2, padded with rest
-    gyr: np.ndarray  # (N, 3) rad/s, bias not removed
-    mag_ext: np.ndarray  # (m,) extended |a| (high-pass input), or in 'rest' mode the
-    # extended deviation from the rest level (low-pass input)
-    ext_hp: Extension
-    ext_lp: Extension
-    n: np.ndarray  # scalar int: valid samples
-    valid: np.ndarray  # (N,) bool
-    init_mask: np.ndarray  # (N,) float, 1 on the initial rest
-    contacts: np.ndarray  # (K,) int, padded with 0
-    contact_mask: np.ndarray  # (K,) bool
-    stride_mask: np.ndarray  # (K-1,) bool: stride k from contact k to k+1 exists
-    stride_trusted: np.ndarray  # (K-1,) bool: the runtime did not flag it
-    pivot_r: np.ndarray  # (3,) ankle-to-sensor vector of the pivot-aware update (sensor frame)
-    q_init: np.ndarray  # (4,) the AHRS's converged start at fs_build (the runtime's own loop)
-    dq_init_dfs: np.ndarray  # (4,) its derivative with respect to the rate, per Hz
-    fs_build: np.ndarray  # scalar: the rate the structure was built at
+    acc_m_s2: np.ndarray
+    """``(N, 3)`` sensor-frame specific force, padded with rest."""
+    gyr_rad_s: np.ndarray
+    """``(N, 3)`` sensor-frame angular rate, bias not removed, padded with zeros."""
+    edges: StanceEdges
+    """The stance filters' edge extension (:mod:`calib.stance`)."""
+    n: np.ndarray
+    """Scalar int: valid samples."""
+    valid: np.ndarray
+    """``(N,)`` bool: the recording's samples (not padding)."""
+    init: InitialRest
+    """The initial rest and the AHRS's start (:mod:`calib.orientation`)."""
+    contacts: np.ndarray
+    """``(K,)`` int: the runtime's initial contacts, padded with 0 (:mod:`calib.events`)."""
+    stride_mask: np.ndarray
+    """``(K-1,)`` bool: stride ``k`` from contact ``k`` to ``k + 1`` exists."""
+    pivot_r_m: np.ndarray
+    """``(3,)`` ankle-to-sensor vector of the pivot-aware update (sensor frame), at
+    :attr:`pipeline.params.LegParams.pivot_radius_m`."""
 
 
 def build_leg(
@@ -107,94 +66,68 @@ def build_leg(
     n_contacts: int | None = None,
     ic_feature: str = "jerkage",
 ) -> LegData:
-    """Run the runtime once at ``params`` to fix the structure; pad to ``n_buffer``."""
+    """Run the runtime once at ``params`` to fix the structure; pad to ``n_buffer``.
+
+    Raises
+    ------
+    FitError
+        When the recording is longer than ``n_buffer``, the runtime splits it into
+        several walking bouts, or finds more contacts than ``n_contacts``.
+    """
     n = acc_m_s2.shape[0]
     N = n if n_buffer is None else n_buffer
     if N < n:
-        raise ValueError(f"buffer {N} shorter than the recording ({n})")
+        raise FitError(f"buffer {N} shorter than the recording ({n})")
     res = process_leg(acc_m_s2, gyr_rad_s, fs_hz, params, ic_feature=ic_feature)
     if res.bouts.shape[0] != 1:
-        from pipeline.errors import FitError
-
         raise FitError(
             f"at threshold {params.stationary_threshold_m_s2:.3g} m/s^2 and {fs_hz:.6g} Hz the"
             f" runtime splits this recording into {res.bouts.shape[0]} walking bouts (a rest"
             " of 5 s or more inside it); the fit handles one bout per recording: cut the"
             " recording at the rest, or check the stationary threshold"
         )
-    p = pad_length(params.filter_edge)
-    m = p + N + p
+    m = PADLEN[params.filter_edge] + N + PADLEN[params.filter_edge]
     mag = np.linalg.norm(acc_m_s2, axis=1)
     if params.filter_edge == "rest":
-        # the deviation from the rest level is data only; the low-pass input is ready
-        dev = np.abs(mag - rest_level(mag, fs_hz))
-        ext_lp = _extension(n, m, "rest", rest_level(dev, fs_hz))
-        ext_hp = ext_lp
-        buf = np.zeros(m)
-        buf[p : p + n] = dev
+        # the low-pass input is the deviation from the rest level, extended by its own
+        level = rest_level(mag, fs_hz)
+        ext = extension(n, m, "rest", rest_level(np.abs(mag - level), fs_hz))
     else:
-        ext_hp = _extension(n, m, params.filter_edge, None)
-        ext_lp = ext_hp
-        buf = np.zeros(m)
-        buf[p : p + n] = mag
-    mag_ext = ext_hp.extend(buf)
+        level = 0.0
+        ext = extension(n, m, params.filter_edge, None)
     acc = np.tile([0.0, 0.0, GRAVITY_M_S2], (N, 1))
     acc[:n] = acc_m_s2
     gyr = np.zeros((N, 3))
     gyr[:n] = gyr_rad_s
-    from pipeline.orientation import initial_rest
-
     s, e = initial_rest(res.stance, fs_hz, params.init_rest_max_s)
-    from pipeline.process import pivot_vector
-
-    pivot_r = pivot_vector(params, acc_m_s2, (s, e))
     q_init, dq_init = _initial_quaternion(acc_m_s2[s:e].mean(axis=0), fs_hz, params)
     init = np.zeros(N)
     init[s:e] = 1.0
-    ic = res.contacts
-    K = ic.size if n_contacts is None else n_contacts
-    if K < ic.size:
-        raise ValueError(f"{ic.size} contacts do not fit in {K} slots")
-    contacts = np.zeros(K, dtype=np.int64)
-    contacts[: ic.size] = ic
-    cmask = np.zeros(K, dtype=bool)
-    cmask[: ic.size] = True
-    smask = cmask[1:] & cmask[:-1]
-    trusted = np.zeros(max(K - 1, 0), dtype=bool)
-    trusted[: res.strides.n] = res.strides.trusted
+    slots = contact_slots(res.contacts, n_contacts)
     return LegData(
         acc,
         gyr,
-        mag_ext,
-        ext_hp,
-        ext_lp,
+        StanceEdges(ext, ext, np.asarray(level)),
         np.asarray(n),
         np.arange(N) < n,
-        init,
-        contacts,
-        cmask,
-        smask,
-        trusted,
-        pivot_r,
-        q_init,
-        dq_init,
-        np.asarray(float(fs_hz)),
+        InitialRest(init, q_init, dq_init, np.asarray(float(fs_hz))),
+        slots.contacts,
+        slots.stride_mask,
+        pivot_vector(params, acc_m_s2, (s, e)),
     )
 
 
 def _initial_quaternion(init_acc: np.ndarray, fs_hz: float, params: LegParams):
     """The AHRS's start at ``fs_hz`` and its derivative with respect to the rate.
 
-    The start is the fixed point of 2000 updates on the first rest's mean acceleration;
-    it depends on the rate only through the residual of that convergence. Measured with
-    the runtime's loop: a 1 % change of rate moves it by 1.6e-6 rad at a 0.05 rad tilt
-    and 3.5e-5 rad at 1 rad. A first-order expansion about the build rate (derivative by
-    central differences of the runtime's loop) stays within 2e-6 rad of the loop for a
-    1 % change at tilts up to 90 degrees (5e-5 rad for 5 %), and replaces the 2000-step
-    loop that every evaluation ran (17 ms of a paper-preset Jacobian).
+    The start is the fixed point of ``init_iterations`` updates on the first rest's mean
+    acceleration; it depends on the rate only through the residual of that convergence.
+    Measured with the runtime's loop: a 1 % change of rate moves it by 1.6e-6 rad at a
+    0.05 rad tilt and 3.5e-5 rad at 1 rad. A first-order expansion about the build rate
+    (derivative by central differences of the runtime's loop) stays within 2e-6 rad of
+    the loop for a 1 % change at tilts up to 90 degrees (5e-5 rad for 5 %), and replaces
+    the loop that every evaluation would run.
     """
-    from pipeline.orientation import initial_quaternion
-
     kw = dict(kp_init=params.kp_init, init_iterations=params.init_iterations)
     q = initial_quaternion(init_acc, fs_hz, **kw)
     h = 1e-3 * fs_hz

@@ -1,7 +1,7 @@
 """Residuals of the calibration objectives, each dimensionless (divided by a stated scale)
 so that objectives can be weighted against each other.
 
-Every residual function takes the twin's stride outputs of a batch (``StrideOutputs``
+Every residual function takes the twin's stride outputs of a batch (``calib.strides.Strides``
 with a leading leg axis) and its targets, and returns a fixed-length vector whose masked
 entries are 0, so that the residual's shape never depends on the data.
 

@@ -1,10 +1,25 @@
 """The twin of :mod:`pipeline.process`: one leg, stage by stage, with the fitted values named.
 
-:func:`process_leg` chains the stages of :mod:`calib` exactly as
-:func:`pipeline.process.process_leg` chains those of :mod:`pipeline`, with the stance
-decision made soft at ``temperature_m_s2``. The fitted values of a leg are a
-:class:`LegValues` (a pytree of arrays, so a new value never recompiles); everything else
-is a :class:`TwinSettings`, static, built from the runtime's :class:`pipeline.params.LegParams`.
+:func:`process_leg` chains the stages of :mod:`calib` as :func:`pipeline.process.process_leg`
+chains those of :mod:`pipeline` (for one bout: the structure refuses more), with the
+stance decision made soft at ``temperature_m_s2``:
+
+=============  ====================================  ==========================================
+stage          runtime (:mod:`pipeline`)              twin (:mod:`calib`)
+=============  ====================================  ==========================================
+stance         ``stance.detect_stance``: the mask     ``stance.detect_stance``: the soft weight
+orientation    ``orientation.estimate_orientation``   ``orientation.initial_orientation`` and,
+integration    ``integration.integrate``              fused with the integration in one scan,
+                                                      ``integration.strapdown`` (equal to
+                                                      ``estimate_orientation`` + ``integrate``)
+events         ``events.initial_contacts``            the runtime's contacts, fixed at build
+                                                      time (:mod:`calib.events`)
+strides        ``strides.extract_strides``            ``strides.extract_strides``
+=============  ====================================  ==========================================
+
+The fitted values of a leg are a :class:`LegValues` (a pytree of arrays, so a new value
+never recompiles); everything else is a :class:`TwinSettings`, static, built from the
+runtime's :class:`pipeline.params.LegParams` by :func:`settings_from`.
 """
 
 from __future__ import annotations
@@ -13,11 +28,12 @@ from typing import NamedTuple
 
 import jax
 
+from pipeline.errors import InputError
 from pipeline.params import LegParams
 
 from . import integration, orientation, stance, strides
-from ._jax import jnp, linear_recurrence
-from .layout import LegData, pad_length
+from ._jax import jnp
+from .layout import LegData
 
 __all__ = ["LegValues", "TwinSettings", "settings_from", "LegResult", "process_leg"]
 
@@ -43,108 +59,130 @@ class LegValues(NamedTuple):
 
 
 class TwinSettings(NamedTuple):
-    """The runtime settings that are not fitted (static: they shape the computation).
+    """The runtime settings that are not fitted (static: they shape the computation),
+    named and valued as in :class:`pipeline.params.LegParams`; no defaults of their own.
 
     ``kp_init`` and ``init_iterations`` shape the AHRS's start, which
     :func:`calib.layout.build_leg` computes with the runtime's loop.
     """
 
-    hp_cutoff_hz: float = 0.001
-    lp_cutoff_hz: float = 5.0
-    edge_pad: int = 3
-    kp_init: float = 1.0
-    kp_stance: float = 0.5
-    kp_motion: float = 0.0
-    init_iterations: int = 2000
-    pivot: bool = False
-    rest: bool = True
+    hp_cutoff_hz: float
+    lp_cutoff_hz: float
+    filter_edge: str
+    kp_init: float
+    kp_stance: float
+    kp_motion: float
+    init_iterations: int
+    zupt: str
 
 
 def settings_from(p: LegParams) -> TwinSettings:
+    """The twin's settings of a leg run with ``p``.
+
+    Raises
+    ------
+    InputError
+        For an AHRS that the twin does not implement (it has the ``"mahony"`` one).
+    """
     if p.ahrs != "mahony":
-        raise ValueError("the twin implements the 'mahony' AHRS only")
-    return TwinSettings(
-        p.hp_cutoff_hz,
-        p.lp_cutoff_hz,
-        pad_length(p.filter_edge),
-        p.kp_init,
-        p.kp_stance,
-        p.kp_motion,
-        p.init_iterations,
-        p.zupt == "pivot",
-        p.filter_edge == "rest",
-    )
+        raise InputError(
+            f"the twin implements the 'mahony' AHRS only, got ahrs={p.ahrs!r}: calibrate"
+            " with ahrs='mahony'"
+        )
+    return TwinSettings(*(getattr(p, name) for name in TwinSettings._fields))
 
 
 class LegResult(NamedTuple):
-    strides: strides.StrideOutputs
-    weight: jnp.ndarray  # (N,) soft stance weight
-    position_m: jnp.ndarray  # (N, 3)
+    """Outputs of the twin for one leg, named as :class:`pipeline.process.LegResult`."""
+
+    strides: strides.Strides
+    contacts: jnp.ndarray
+    """``(K,)`` the contacts fixed with the structure."""
+    position_m: jnp.ndarray
+    """``(N, 3)`` earth-frame position."""
+    stance: jnp.ndarray
+    """``(N,)`` soft stance weight (1 on padding)."""
 
 
-def _pivot(data: LegData, radius, settings: TwinSettings):
-    """The ankle-to-sensor vector at ``radius`` (None: the one the structure was built
+def _pivot(data: LegData, radius_m, settings: TwinSettings):
+    """The ankle-to-sensor vector at ``radius_m`` (None: the one the structure was built
     with), or None for the plain update."""
-    if not settings.pivot:
+    if settings.zupt != "pivot":
         return None
-    if radius is None:
-        return data.pivot_r
-    built = jnp.sqrt(jnp.sum(data.pivot_r * data.pivot_r))
-    return data.pivot_r * (radius / built)
+    if radius_m is None:
+        return data.pivot_r_m
+    built = jnp.sqrt(jnp.sum(data.pivot_r_m * data.pivot_r_m))
+    return data.pivot_r_m * (radius_m / built)
 
 
 def leg_and_radius_tangent(
-    data: LegData, values: LegValues, temperature_m_s2, settings, radius_tangent=False
+    data: LegData,
+    values: LegValues,
+    temperature_m_s2,
+    settings: TwinSettings,
+    radius_tangent: bool = False,
 ):
-    """One leg at ``values``; with ``radius_tangent``, also the stride outputs' derivative
-    with respect to the pivot radius (zeros where it does not enter)."""
+    """:func:`process_leg`; with ``radius_tangent``, also the stride outputs' derivative
+    with respect to the pivot radius (zeros where it does not enter), else ``None``."""
     threshold, fs, scale, radius = values
     s = settings
-    m = stance.filtered_magnitude(
-        data.mag_ext, fs, s.hp_cutoff_hz, s.lp_cutoff_hz, data.ext_hp, data.ext_lp, s.rest
-    )
-    n_buf = data.acc.shape[0]
-    m = jax.lax.dynamic_slice(m, (s.edge_pad,), (n_buf,))
-    w = stance.stance_weight(m, threshold, temperature_m_s2)
-    w = jnp.where(data.valid, w, 1.0)
-    q_init = orientation.initial_quaternion(data.q_init, data.dq_init_dfs, data.fs_build, fs)
-    gyr_c = data.gyr - orientation.gyro_bias(data.gyr, data.init_mask)
-    pivot_r = _pivot(data, radius, s)
-    u, c, vref = integration.strapdown(
-        q_init,
-        gyr_c,
-        data.acc,
-        w,
+    w, _ = stance.detect_stance(
+        data.acc_m_s2,
         fs,
+        threshold,
+        edges=data.edges,
+        hp_cutoff_hz=s.hp_cutoff_hz,
+        lp_cutoff_hz=s.lp_cutoff_hz,
+        edge=s.filter_edge,
+        temperature_m_s2=temperature_m_s2,
+    )
+    w = jnp.where(data.valid, w, 1.0)  # padding is a sensor at rest
+    start = orientation.initial_orientation(data.gyr_rad_s, fs, init=data.init)
+    pivot_r = _pivot(data, radius, s)
+    res, info = integration.strapdown(
+        data.acc_m_s2,
+        data.gyr_rad_s - start.gyr_bias_rad_s,
+        fs,
+        w,
+        q_init=start.q_init,
         kp_stance=s.kp_stance,
         kp_motion=s.kp_motion,
-        pivot_r=pivot_r,
+        valid=data.valid,
+        scale=scale,
+        pivot_r_m=pivot_r,
     )
-    v = integration.remove_drift(u, c, w, vref, data.valid)
-    p = integration.position(v, 1.0 / fs, scale)
 
-    def cut(pos):
-        return strides.extract_strides(pos, data.contacts, data.stride_mask, fs, data.n)
+    def cut(position_m):
+        return strides.extract_strides(
+            position_m, data.contacts, w, fs, stride_mask=data.stride_mask, n_valid=data.n
+        )
 
-    out = cut(p)
+    out = LegResult(cut(res.position_m), data.contacts, res.position_m, w)
     if not radius_tangent:
-        return LegResult(out, w, p), None
+        return out, None
     if pivot_r is None or radius is None:
-        return LegResult(out, w, p), jax.tree_util.tree_map(jnp.zeros_like, out)
-    # The orientation and the stance weights do not depend on the radius, and the
-    # stance velocity is linear in it: the velocity, its drift removal and the position
-    # are affine in the radius, so their derivative is the same integration run on the
-    # stance velocity per metre of radius alone (no acceleration).
-    vref1 = vref / radius
-    u1 = linear_recurrence(1.0 - w, w[:, None] * vref1)
-    v1 = integration.remove_drift(u1, c, w, vref1, data.valid)
-    p1 = integration.position(v1, 1.0 / fs, scale)
-    _, d_out = jax.jvp(cut, (p,), (p1,))
-    return LegResult(out, w, p), d_out
+        return out, jax.tree_util.tree_map(jnp.zeros_like, out.strides)
+    p1 = integration.position_per_radius(
+        info, w, fs, valid=data.valid, scale=scale, radius_m=radius
+    )
+    _, d_strides = jax.jvp(cut, (res.position_m,), (p1,))
+    return out, d_strides
 
 
 def process_leg(
     data: LegData, values: LegValues, temperature_m_s2, settings: TwinSettings
 ) -> LegResult:
-    """One leg at its fitted ``values``, stance soft at ``temperature_m_s2`` (m/s^2)."""
+    """Run the twin on one leg.
+
+    Parameters
+    ----------
+    data:
+        The leg's structure and padded recording (:func:`calib.layout.build_leg`).
+    values:
+        Its fitted values, scalars (traced).
+    temperature_m_s2:
+        Width of the soft stance threshold; the runtime's hard decision as it goes to 0.
+    settings:
+        The settings that are not fitted (static).
+    """
     return leg_and_radius_tangent(data, values, temperature_m_s2, settings)[0]

@@ -1,39 +1,122 @@
 """Twin of :mod:`pipeline.stance`: the same filters with rate-dependent coefficients, and
-a soft stance weight ``sigmoid((threshold - m_t) / temperature)``.
+a soft stance weight ``sigmoid((threshold - m_t) / temperature)`` where the runtime has
+the mask ``m_t < threshold``.
 
-Arrays follow the padded layout of :mod:`calib.layout`: each leg's samples sit in a
-fixed-length buffer, ``pad`` extension samples first, then ``n`` valid samples, then
-``pad`` extension samples, then padding. The backward pass of each zero-phase filter
-restarts at the leg's own last extension sample, so padding never reaches valid samples
-and the result equals scipy's ``filtfilt`` on the unpadded signal.
+Arrays follow the padded layout of :mod:`calib.layout`: a leg's ``N``-sample buffer holds
+its ``n`` valid samples, then padding. The zero-phase filters run on a longer buffer,
+``P`` extension samples first (``P = pipeline.stance.PADLEN[edge]``), then the ``N``
+samples, then ``P`` more; an :class:`Extension` fills the extension samples from the
+valid ones as the runtime extends the signal (rest level, or odd reflection). The
+backward pass of each filter restarts at the leg's own last extension sample, so
+padding never reaches valid samples and the result equals the runtime's filter on the
+unpadded signal.
 """
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import jax
-import jax.numpy as jnp
+import numpy as np
 
-from ._jax import linear_recurrence
+from pipeline.errors import InputError
+from pipeline.stance import PADLEN
 
-__all__ = ["butter1", "filtfilt", "filtered_magnitude", "stance_weight"]
+from ._jax import jnp, linear_recurrence
+
+__all__ = [
+    "Extension",
+    "StanceEdges",
+    "StanceInfo",
+    "extension",
+    "butter1",
+    "filtfilt",
+    "filtered_magnitude",
+    "stance_weight",
+    "detect_stance",
+]
+
+
+class Extension(NamedTuple):
+    """A linear rule that fills the extension samples of a buffer from its valid part:
+    ``out[t] = ca[t] * r[ia[t]] + cb[t] * r[ib[t]] + c0[t]`` (identity on valid samples)."""
+
+    ia: np.ndarray
+    ib: np.ndarray
+    ca: np.ndarray
+    cb: np.ndarray
+    c0: np.ndarray
+    end_ext: np.ndarray  # scalar int: index of the last extension sample
+
+    def extend(self, r):
+        return self.ca * r[self.ia] + self.cb * r[self.ib] + self.c0
+
+
+def extension(n: int, m: int, edge: str, level: float | None) -> Extension:
+    """The runtime's edge extension (:func:`pipeline.stance.filtfilt`) of ``n`` valid
+    samples in a buffer of ``m``: the constant ``level`` in ``"rest"`` mode, else the
+    odd reflection ``2 x[0] - x[k]`` (and ``2 x[n-1] - x[n-1-k]``), repeated past the
+    extension; numpy, at build time."""
+    p = PADLEN[edge]
+    t = np.arange(m)
+    ia = t.copy()
+    ib = t.copy()
+    ca = np.ones(m)
+    cb = np.zeros(m)
+    c0 = np.zeros(m)
+    first, last = p, p + n - 1
+    if edge == "rest":
+        outside = (t < p) | (t > last)
+        ca[outside] = 0.0
+        c0[outside] = level
+        ia[outside] = first
+        ib[outside] = first
+    else:
+        p = min(p, n - 1)
+        for j in range(p):  # start: 2 x[0] - x[p - j]
+            ia[j], ca[j], ib[j], cb[j] = first, 2.0, first + p - j, -1.0
+        for j in range(m - last - 1):  # end: 2 x[n-1] - x[n-2-j], repeated past the pad
+            k = min(j, p - 1)
+            ia[last + 1 + j], ca[last + 1 + j] = last, 2.0
+            ib[last + 1 + j], cb[last + 1 + j] = last - 1 - k, -1.0
+    return Extension(ia, ib, ca, cb, c0, np.asarray(last + PADLEN[edge]))
+
+
+class StanceEdges(NamedTuple):
+    """What the runtime's stance filter decides from the data alone, fixed at build time."""
+
+    ext_hp: Extension
+    """Extension of the high-pass input ``|a|`` (the seed's modes)."""
+    ext_lp: Extension
+    """Extension of the low-pass input (in ``"rest"`` mode: by its rest level)."""
+    rest_level_m_s2: np.ndarray
+    """Scalar: the rest level of ``|a|`` (:func:`pipeline.stance.rest_level`) that
+    ``"rest"`` mode subtracts (0 in the seed's modes)."""
+
+
+class StanceInfo(NamedTuple):
+    """Diagnostics of stance detection (outputs apart from the stance weight)."""
+
+    magnitude_m_s2: jnp.ndarray
+    """The filtered magnitude deviation that was thresholded, ``(N,)``."""
 
 
 def butter1(cutoff_hz, fs_hz, kind: str):
-    """First-order Butterworth ``(b0, b1, a1)`` (``a0 = 1``); the closed form of
+    """First-order Butterworth ``(b, a)``, each ``(2,)``; the closed form of
     :func:`pipeline.stance.butter1` with a traced ``fs_hz``."""
     k = jnp.tan(jnp.pi * cutoff_hz / fs_hz)
-    a1 = (k - 1.0) / (k + 1.0)
+    a = jnp.stack([jnp.ones_like(k), (k - 1.0) / (k + 1.0)])
     if kind == "low":
-        return k / (1.0 + k), k / (1.0 + k), a1
+        return jnp.stack([k, k]) / (1.0 + k), a
     if kind == "high":
-        return 1.0 / (1.0 + k), -1.0 / (1.0 + k), a1
-    raise ValueError(f"kind must be 'low' or 'high', got {kind!r}")
+        return jnp.stack([jnp.ones_like(k), -jnp.ones_like(k)]) / (1.0 + k), a
+    raise InputError(f"kind must be 'low' or 'high', got {kind!r}")
 
 
-def _lfilter(coef, x, restart):
+def _lfilter(b, a, x, restart):
     """Direct form II transposed, first order, started in steady state for ``x[0]``; where
     ``restart`` is true the state is reset to the steady state for the current input."""
-    b0, b1, a1 = coef
+    b0, b1, a1 = b[0], b[1], a[1]
     zi = (b1 - a1 * b0) / (1.0 + a1)
     x_prev = jnp.concatenate([x[:1], x[:-1]])
     # y[t] = -a1 y[t-1] + b0 x[t] + b1 x[t-1]; at a restart y[t] = (b0 + zi) x[t]
@@ -43,47 +126,87 @@ def _lfilter(coef, x, restart):
     return linear_recurrence(alpha, u)
 
 
-def filtfilt(coef, x_ext, end_ext):
+def filtfilt(b, a, x_ext, end_ext):
     """Zero-phase first-order filter on an extended, padded buffer.
 
     Parameters
     ----------
-    coef:
-        ``(b0, b1, a1)``.
+    b, a:
+        From :func:`butter1`.
     x_ext:
         ``(m,)`` buffer: extension, valid samples, extension, padding.
     end_ext:
-        Index of the last extension sample (``pad + n + pad - 1``); the backward pass
+        Index of the last extension sample (``P + n + P - 1``); the backward pass
         starts there.
     """
     m = x_ext.shape[0]
     idx = jnp.arange(m)
-    y = _lfilter(coef, x_ext, idx > end_ext)
+    y = _lfilter(b, a, x_ext, idx > end_ext)
     # backward: the reversed buffer starts (restarts) at end_ext
-    yr = _lfilter(coef, y[::-1], idx[::-1] >= end_ext)
+    yr = _lfilter(b, a, y[::-1], idx[::-1] >= end_ext)
     return yr[::-1]
 
 
-def filtered_magnitude(acc_mag_ext, fs_hz, hp_cutoff_hz, lp_cutoff_hz, ext_hp, ext_lp, rest: bool):
-    """Filtered magnitude deviation over the padded buffer (valid part and extensions).
+def filtered_magnitude(acc_m_s2, fs_hz, *, edges: StanceEdges, hp_cutoff_hz, lp_cutoff_hz, edge):
+    """Filtered acceleration-magnitude deviation ``m_t`` in m/s^2, shape ``(N,)``.
+
+    As :func:`pipeline.stance.filtered_magnitude` on the valid samples of the ``(N, 3)``
+    buffer ``acc_m_s2``; ``edges`` holds the extensions (and rest level) the runtime
+    takes from the data, ``edge`` names the mode (static).
+    """
+    pad = PADLEN[edge]
+    n_buf = acc_m_s2.shape[0]
+    mag = jnp.pad(jnp.sqrt(jnp.sum(acc_m_s2 * acc_m_s2, axis=1)), (pad, pad))
+    if edge == "rest":
+        r_ext = edges.ext_lp.extend(jnp.abs(mag - edges.rest_level_m_s2))
+    else:
+        b, a = butter1(hp_cutoff_hz, fs_hz, "high")
+        hp = filtfilt(b, a, edges.ext_hp.extend(mag), edges.ext_hp.end_ext)
+        r_ext = edges.ext_lp.extend(jnp.abs(hp))
+    b, a = butter1(lp_cutoff_hz, fs_hz, "low")
+    return filtfilt(b, a, r_ext, edges.ext_lp.end_ext)[pad : pad + n_buf]
+
+
+def stance_weight(magnitude_m_s2, threshold_m_s2, temperature_m_s2):
+    """Soft stance indicator in ``[0, 1]``; the hard ``m < threshold`` as T -> 0."""
+    return jax.nn.sigmoid((threshold_m_s2 - magnitude_m_s2) / temperature_m_s2)
+
+
+def detect_stance(
+    acc_m_s2,
+    fs_hz,
+    threshold_m_s2,
+    *,
+    edges: StanceEdges,
+    hp_cutoff_hz,
+    lp_cutoff_hz,
+    edge,
+    temperature_m_s2,
+):
+    """Soft stance weight ``(N,)`` in ``[0, 1]`` and diagnostics.
+
+    The twin of :func:`pipeline.stance.detect_stance`, which returns the mask
+    ``m < threshold_m_s2``; here ``sigmoid((threshold_m_s2 - m) / temperature_m_s2)``.
 
     Parameters
     ----------
-    acc_mag_ext:
-        ``(m,)`` data only: ``|a|`` extended for the high-pass, or with ``rest`` the
-        extended deviation ``| |a| - rest level |`` (the low-pass input).
-    ext_hp, ext_lp:
-        :class:`calib.layout.Extension` of the two stages (rest level or odd reflection),
-        each with its ``end_ext``.
+    acc_m_s2:
+        ``(N, 3)`` specific force in the sensor frame (a leg's buffer).
+    fs_hz:
+        Rate used for the filter cutoffs (the effective rate), traced.
+    threshold_m_s2:
+        Stance where the filtered magnitude deviation is below it, traced.
+    edges, hp_cutoff_hz, lp_cutoff_hz, edge:
+        As :func:`filtered_magnitude`.
+    temperature_m_s2:
+        Width of the soft threshold.
     """
-    if rest:
-        r_ext = acc_mag_ext
-    else:
-        hp = filtfilt(butter1(hp_cutoff_hz, fs_hz, "high"), acc_mag_ext, ext_hp.end_ext)
-        r_ext = ext_lp.extend(jnp.abs(hp))
-    return filtfilt(butter1(lp_cutoff_hz, fs_hz, "low"), r_ext, ext_lp.end_ext)
-
-
-def stance_weight(m, threshold_m_s2, temperature_m_s2):
-    """Soft stance indicator in ``[0, 1]``; the hard ``m < threshold`` as T -> 0."""
-    return jax.nn.sigmoid((threshold_m_s2 - m) / temperature_m_s2)
+    m = filtered_magnitude(
+        acc_m_s2,
+        fs_hz,
+        edges=edges,
+        hp_cutoff_hz=hp_cutoff_hz,
+        lp_cutoff_hz=lp_cutoff_hz,
+        edge=edge,
+    )
+    return stance_weight(m, threshold_m_s2, temperature_m_s2), StanceInfo(m)

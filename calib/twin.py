@@ -47,7 +47,7 @@ class Differentiable(NamedTuple):
     start_to_end_horizontal_m: jnp.ndarray
 
 
-def _differentiable(s: strides.StrideOutputs) -> Differentiable:
+def _differentiable(s: strides.Strides) -> Differentiable:
     return Differentiable(
         s.length_m,
         s.length_horizontal_m,

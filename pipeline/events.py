@@ -16,6 +16,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import signal
 
+from .params import DEFAULTS
 from .stance import runs
 
 __all__ = ["jerkage", "acc_magnitude_feature", "initial_contacts"]
@@ -40,9 +41,9 @@ def initial_contacts(
     stance: np.ndarray,
     fs_hz: float,
     *,
-    min_interval_s: float = 0.5,
-    rel_height: float = 0.1,
-    search_s: float = 0.35,
+    min_interval_s: float = DEFAULTS.ic_min_interval_s,
+    rel_height: float = DEFAULTS.ic_rel_height,
+    search_s: float = DEFAULTS.ic_search_s,
 ) -> np.ndarray:
     """Sample indices of initial contacts, increasing, int64.
 

@@ -23,6 +23,7 @@ import numba
 import numpy as np
 
 from .constants import GRAVITY_M_S2
+from .params import DEFAULTS
 from .quaternion import rotate
 from .stance import runs
 
@@ -119,7 +120,7 @@ def integrate(
     stance: np.ndarray,
     fs_hz: float,
     *,
-    scale: float = 1.0,
+    scale: float = DEFAULTS.scale,
     stance_velocity_m_s: np.ndarray | None = None,
 ) -> IntegrationResult:
     """ZUPT integration with linear drift removal.

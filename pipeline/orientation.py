@@ -22,6 +22,7 @@ import numba
 import numpy as np
 
 from .errors import InputError
+from .params import DEFAULTS
 from .stance import runs
 
 __all__ = [
@@ -40,7 +41,9 @@ class OrientationInfo(NamedTuple):
     """Samples ``[start, end)`` of the first rest, used for the initial convergence."""
 
 
-def initial_rest(stance: np.ndarray, fs_hz: float, max_s: float = 2.0) -> tuple[int, int]:
+def initial_rest(
+    stance: np.ndarray, fs_hz: float, max_s: float = DEFAULTS.init_rest_max_s
+) -> tuple[int, int]:
     """``[start, end)`` of the first stance run, at most ``max_s`` long.
 
     Raises
@@ -112,7 +115,11 @@ def _mahony_run(gyr, acc, stance, dt, kp_init, kp_stance, kp_motion, init_acc, i
 
 
 def initial_quaternion(
-    init_acc_m_s2: np.ndarray, fs_hz: float, *, kp_init: float = 1.0, init_iterations: int = 2000
+    init_acc_m_s2: np.ndarray,
+    fs_hz: float,
+    *,
+    kp_init: float = DEFAULTS.kp_init,
+    init_iterations: int = DEFAULTS.init_iterations,
 ) -> np.ndarray:
     """The orientation :func:`mahony` starts from: ``init_iterations`` updates from the
     identity with gain ``kp_init`` on ``init_acc_m_s2`` and zero rate, ``(4,)``."""
@@ -133,10 +140,10 @@ def mahony(
     stance: np.ndarray,
     *,
     init_acc_m_s2: np.ndarray,
-    kp_init: float = 1.0,
-    kp_stance: float = 0.5,
-    kp_motion: float = 0.0,
-    init_iterations: int = 2000,
+    kp_init: float = DEFAULTS.kp_init,
+    kp_stance: float = DEFAULTS.kp_stance,
+    kp_motion: float = DEFAULTS.kp_motion,
+    init_iterations: int = DEFAULTS.init_iterations,
 ) -> np.ndarray:
     """Stance-gated Mahony AHRS; returns ``(n, 4)`` quaternions (sensor to earth).
 
@@ -161,12 +168,12 @@ def estimate_orientation(
     fs_hz: float,
     stance: np.ndarray,
     *,
-    method: str = "mahony",
-    kp_init: float = 1.0,
-    kp_stance: float = 0.5,
-    kp_motion: float = 0.0,
-    init_iterations: int = 2000,
-    init_rest_max_s: float = 2.0,
+    method: str = DEFAULTS.ahrs,
+    kp_init: float = DEFAULTS.kp_init,
+    kp_stance: float = DEFAULTS.kp_stance,
+    kp_motion: float = DEFAULTS.kp_motion,
+    init_iterations: int = DEFAULTS.init_iterations,
+    init_rest_max_s: float = DEFAULTS.init_rest_max_s,
 ) -> tuple[np.ndarray, OrientationInfo]:
     """Orientation of every sample, ``(n, 4)``, and diagnostics."""
     start, end = initial_rest(stance, fs_hz, init_rest_max_s)

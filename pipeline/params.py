@@ -18,7 +18,7 @@ import numpy as np
 from .constants import STANDARD_GRAVITY_M_S2
 from .errors import InputError
 
-__all__ = ["LegParams", "DEFAULT_THRESHOLD_M_S2"]
+__all__ = ["LegParams", "DEFAULTS", "DEFAULT_THRESHOLD_M_S2"]
 
 #: The seed's stance threshold, 0.05 g.
 DEFAULT_THRESHOLD_M_S2 = 0.05 * STANDARD_GRAVITY_M_S2
@@ -130,3 +130,10 @@ class LegParams:
 
     def replace(self, **changes: object) -> LegParams:
         return dataclasses.replace(self, **changes)
+
+
+#: The default settings: the one place the runtime's default values are written. The
+#: stage functions' keyword defaults (:mod:`pipeline.stance`, :mod:`pipeline.orientation`,
+#: :mod:`pipeline.integration`, :mod:`pipeline.events`) and the twin's settings
+#: (:func:`calib.process.settings_from`) are taken from it.
+DEFAULTS = LegParams()

@@ -18,9 +18,9 @@ from .errors import InputError
 from .events import acc_magnitude_feature, initial_contacts, jerkage
 from .integration import earth_acceleration, integrate, pivot_velocity, yaw_rate
 from .orientation import estimate_orientation
-from .params import LegParams
+from .params import DEFAULTS, LegParams
 from .stance import detect_stance, runs
-from .strides import Strides, extract_strides
+from .strides import TURN_DEG, Strides, extract_strides
 
 __all__ = [
     "LegResult",
@@ -107,12 +107,12 @@ def process_leg(
     acc_m_s2: np.ndarray,
     gyr_rad_s: np.ndarray,
     fs_hz: float,
-    params: LegParams = LegParams(),
+    params: LegParams = DEFAULTS,
     *,
     inserted: np.ndarray | None = None,
     ic_feature: str = "jerkage",
     bout_rest_s: float = 5.0,
-    turn_deg: float = 30.0,
+    turn_deg: float = TURN_DEG,
 ) -> LegResult:
     """Run the pipeline on one leg.
 

@@ -40,8 +40,10 @@ import numpy as np
 from scipy import signal
 
 from .constants import STANDARD_GRAVITY_M_S2
+from .params import DEFAULTS
 
 __all__ = [
+    "PADLEN",
     "butter1",
     "filtfilt",
     "rest_level",
@@ -69,9 +71,11 @@ def butter1(cutoff_hz: float, fs_hz: float, kind: str) -> tuple[np.ndarray, np.n
     return b, a
 
 
-#: Samples of constant extension in ``"rest"`` mode (any number gives the same result for
-#: a first-order filter started in steady state; 3 keeps it equal in size to MATLAB's).
-REST_PADLEN = 3
+#: Samples of extension at each end of the zero-phase filters, per edge mode: constant
+#: extension in ``"rest"`` mode (any number gives the same result for a first-order filter
+#: started in steady state; 3 keeps it equal in size to MATLAB's), odd reflection of 3
+#: (MATLAB's ``filtfilt``) or 6 (scipy's default) samples in the seed's modes.
+PADLEN = {"rest": 3, "matlab": 3, "scipy": 6}
 REST_WINDOW_S = 0.25
 
 
@@ -98,13 +102,13 @@ def filtfilt(
     if edge == "rest":
         if level is None:
             raise ValueError("edge='rest' needs the extension level")
-        pad = np.full(REST_PADLEN, level)
+        pad = np.full(PADLEN["rest"], level)
         ext = np.concatenate([pad, x, pad])
         zi = signal.lfilter_zi(b, a)
         y = signal.lfilter(b, a, ext, zi=zi * ext[0])[0]
         y = signal.lfilter(b, a, y[::-1], zi=zi * y[-1])[0][::-1]
-        return y[REST_PADLEN:-REST_PADLEN]
-    padlen = min({"matlab": 3, "scipy": 6}[edge], n - 1)
+        return y[PADLEN["rest"] : -PADLEN["rest"]]
+    padlen = min(PADLEN[edge], n - 1)
     return signal.filtfilt(b, a, x, padtype="odd", padlen=padlen)
 
 
@@ -122,9 +126,9 @@ def filtered_magnitude(
     acc_m_s2: np.ndarray,
     fs_hz: float,
     *,
-    hp_cutoff_hz: float = 0.001,
-    lp_cutoff_hz: float = 5.0,
-    edge: str = "rest",
+    hp_cutoff_hz: float = DEFAULTS.hp_cutoff_hz,
+    lp_cutoff_hz: float = DEFAULTS.lp_cutoff_hz,
+    edge: str = DEFAULTS.filter_edge,
 ) -> np.ndarray:
     """Filtered acceleration-magnitude deviation ``m_t`` in m/s^2, shape ``(n,)``.
 
@@ -147,9 +151,9 @@ def detect_stance(
     fs_hz: float,
     threshold_m_s2: float,
     *,
-    hp_cutoff_hz: float = 0.001,
-    lp_cutoff_hz: float = 5.0,
-    edge: str = "rest",
+    hp_cutoff_hz: float = DEFAULTS.hp_cutoff_hz,
+    lp_cutoff_hz: float = DEFAULTS.lp_cutoff_hz,
+    edge: str = DEFAULTS.filter_edge,
 ) -> tuple[np.ndarray, StanceInfo]:
     """Stance mask ``(n,)`` bool and diagnostics.
 

@@ -29,9 +29,12 @@ from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["Strides", "extract_strides", "FLAG_VOCABULARY"]
+__all__ = ["Strides", "extract_strides", "FLAG_VOCABULARY", "TURN_DEG"]
 
 FLAG_VOCABULARY = ("edge", "gap", "saturated", "turn", "no_stance")
+
+#: A stride whose heading changes by more than this (degrees) is flagged ``turn``.
+TURN_DEG = 30.0
 
 
 class Strides(NamedTuple):
@@ -66,7 +69,7 @@ def extract_strides(
     inserted: np.ndarray | None = None,
     saturated: np.ndarray | None = None,
     yaw_rad: np.ndarray | None = None,
-    turn_deg: float = 30.0,
+    turn_deg: float = TURN_DEG,
 ) -> Strides:
     """Strides from contacts ``(k,)`` on positions ``(n, 3)``; see the module for flags."""
     ic = np.asarray(contacts, dtype=np.int64)

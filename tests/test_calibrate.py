@@ -166,7 +166,7 @@ def test_padding_to_larger_slots_leaves_the_residuals_unchanged(sim):
     big = initial_problem(
         sim[1].trials, spec, n_buffer=own.n_buffer + 1024, n_contacts=own.n_contacts + 8
     )
-    assert big.batch.data.acc.shape[1] == own.n_buffer + 1024
+    assert big.batch.data.acc_m_s2.shape[1] == own.n_buffer + 1024
     n_free = int(own.problem.free.sum())
     for u in (np.zeros(n_free), np.linspace(-0.3, 0.3, n_free)):
         r0 = residual_vector(own.problem, u, 0.02)

@@ -1,18 +1,14 @@
-"""The JAX twin against the runtime: parity in the hard limit, gradients against finite
-differences, edge cases, and no recompilation for new parameter values.
-
-One table of cases drives the parity tests. Every case is padded to one buffer and one
-number of contact slots, so the whole table shares one compiled function.
+"""The JAX twin on its own: gradients against finite differences, edge cases, the fused
+strapdown against the stages one after another, errors, and no recompilation for new
+parameter values. Its parity with the runtime is the table of ``tests/test_parity.py``.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import shared_file
 
 from pipeline.constants import GRAVITY_M_S2
-from pipeline.io import read_imu
 from pipeline.params import LegParams
 from pipeline.process import process_leg
 from pipeline.types import LegRecording
@@ -22,134 +18,6 @@ from calib._jax import jnp  # noqa: E402
 from calib.batch import LegKey, batch_jacobian, batch_outputs, build_batch  # noqa: E402
 
 HARD_T = 1e-6  # m/s^2: sigmoid weights are 0 or 1 to double precision but within 1e-5
-BUFFER = 17408  # samples: the longest real case (NGIMU loop, 16578) rounded up
-CONTACTS = 48
-
-
-def _crop(rec: LegRecording, t0: float, t1: float, fs: float) -> LegRecording:
-    s = slice(int(t0 * fs), int(t1 * fs))
-    return LegRecording(rec.acc_m_s2[s], rec.gyr_rad_s[s], fs, rec.side)
-
-
-def _real_cases():
-    """(name, recording, rate) of the real recordings in ../shared/data."""
-    cases = []
-    p = shared_file("ximu-gait-tracking/straightLine_CalInertialAndMag.csv")
-    cases.append(
-        ("ximu straight 6-26 s", _crop(read_imu(p, fs_nominal_hz=256), 6, 26, 256.0), 256.0)
-    )
-    p = shared_file("ximu-gait-tracking/stairsAndCorridor_CalInertialAndMag.csv")
-    cases.append(("ximu stairs 5-53 s", _crop(read_imu(p, fs_nominal_hz=256), 5, 53, 256.0), 256.0))
-    p = shared_file("xio-gait-tracking/short_walk.csv")
-    cases.append(("ngimu loop", read_imu(p), 398.313))
-    p = shared_file("gaitmap-healthy/imu_sample_ic_stride.csv")
-    for side in ("left", "right"):
-        cases.append((f"gaitmap healthy {side}", read_imu(p, side=side), 102.4))
-    p = shared_file("gaitmap-ms/imu_sample_ms_left.csv")
-    cases.append(("gaitmap ms left", read_imu(p), 102.4))
-    return cases
-
-
-@pytest.fixture(scope="module")
-def real_batch():
-    cases = _real_cases()
-    params = LegParams()
-    legs = [(LegKey(name, "1", rec.side, ""), rec, fs, params) for name, rec, fs in cases]
-    batch = build_batch(legs, n_buffer=BUFFER, n_contacts=CONTACTS)
-    return cases, params, batch
-
-
-def _x_index(n_legs, thr, fs, scale):
-    x = np.concatenate([[thr], fs, [scale]])
-    index = np.stack(
-        [np.zeros(n_legs, int), 1 + np.arange(n_legs), np.full(n_legs, n_legs + 1)], axis=1
-    )
-    return jnp.asarray(x), jnp.asarray(index)
-
-
-def test_parity_on_real_recordings(real_batch):
-    cases, params, batch = real_batch
-    fs = np.array([c[2] for c in cases])
-    x, index = _x_index(len(cases), params.stationary_threshold_m_s2, fs, 1.0)
-    out = batch_outputs(batch.data, x, index, HARD_T, batch.settings)
-    for i, (name, rec, rate) in enumerate(cases):
-        ref = process_leg(rec.acc_m_s2, rec.gyr_rad_s, rate, params)
-        k = ref.strides.n
-        assert k >= 5, name
-        d = np.abs(np.asarray(out.length_m[i, :k]) - ref.strides.length_m)
-        assert np.median(d) < 1e-3 and d.max() < 5e-3, (name, d.max())
-        dh = np.abs(np.asarray(out.length_horizontal_m[i, :k]) - ref.strides.length_horizontal_m)
-        assert dh.max() < 5e-3, name
-        end = np.linalg.norm(np.asarray(out.final_position_m[i]) - ref.position_m[-1])
-        assert end < 5e-3, (name, end)
-        np.testing.assert_allclose(np.asarray(out.duration_s[i, :k]), ref.strides.duration_s)
-
-
-SIM_BUFFER = 6144
-
-
-@pytest.fixture(scope="module")
-def sim_batch():
-    """Simulated cases: the paper preset's two subjects, shank (pivot-aware update) and
-    foot (plain update), device errors and noise on."""
-    from pipeline.sim import simulate_study
-
-    cases = []
-    for mount, zupt in (("shank", "pivot"), ("foot", "plain")):
-        sim = simulate_study("paper", seed=0, mount=mount, n_trials=1)
-        for t in sim.study.trials:
-            for side in ("left", "right"):
-                cases.append(
-                    (f"sim {mount} {t.subject} {side}", t.leg(side), 256.0, LegParams(zupt=zupt))
-                )
-    return cases
-
-
-@pytest.mark.parametrize("zupt", ["pivot", "plain"])
-def test_parity_on_simulated_studies(sim_batch, zupt):
-    cases = [c for c in sim_batch if c[3].zupt == zupt]
-    legs = [(LegKey(name, "1", rec.side, ""), rec, fs, p) for name, rec, fs, p in cases]
-    batch = build_batch(legs, n_buffer=SIM_BUFFER, n_contacts=16)
-    fs = np.array([c[2] for c in cases])
-    x, index = _x_index(len(cases), cases[0][3].stationary_threshold_m_s2, fs, 1.0)
-    out = batch_outputs(batch.data, x, index, HARD_T, batch.settings)
-    for i, (name, rec, rate, params) in enumerate(cases):
-        ref = process_leg(rec.acc_m_s2, rec.gyr_rad_s, rate, params)
-        k = ref.strides.n
-        assert k >= 4, name
-        d = np.abs(np.asarray(out.length_m[i, :k]) - ref.strides.length_m)
-        assert np.median(d) < 1e-3 and d.max() < 5e-3, (name, d.max())
-        end = np.linalg.norm(np.asarray(out.final_position_m[i]) - ref.position_m[-1])
-        assert end < 5e-3, (name, end)
-
-
-def test_parity_at_other_parameter_values(real_batch):
-    """The structure was fixed at the defaults; the hard limit still follows the runtime
-    when the threshold, rate and scale change (as long as the contacts stay the same)."""
-    cases, params, batch = real_batch
-    name, rec, rate = cases[0]
-    new = params.replace(stationary_threshold_m_s2=0.55, scale=0.97)
-    fs_new = rate * 1.003
-    fs = np.array([c[2] for c in cases])
-    fs[0] = fs_new
-    x, index = _x_index(len(cases), 0.55, fs, 0.97)
-    out = batch_outputs(batch.data, x, index, HARD_T, batch.settings)
-    ref = process_leg(rec.acc_m_s2, rec.gyr_rad_s, fs_new, new)
-    k = ref.strides.n
-    assert np.array_equal(ref.contacts, np.asarray(batch.data.contacts[0, : k + 1]))
-    d = np.abs(np.asarray(out.length_m[0, :k]) - ref.strides.length_m)
-    assert d.max() < 5e-3 and np.median(d) < 1e-3
-
-
-def test_no_recompile_for_new_values(real_batch):
-    cases, params, batch = real_batch
-    fs = np.array([c[2] for c in cases])
-    x, index = _x_index(len(cases), params.stationary_threshold_m_s2, fs, 1.0)
-    batch_outputs(batch.data, x, index, HARD_T, batch.settings)
-    before = batch_outputs._cache_size()
-    x2, _ = _x_index(len(cases), 0.6, fs * 1.01, 1.05)
-    batch_outputs(batch.data, x2, index, 0.05, batch.settings)
-    assert batch_outputs._cache_size() == before
 
 
 # ---- gradients: a small synthetic case, one compiled Jacobian for every check ----
@@ -276,6 +144,16 @@ def test_pivot_radius_column_matches_finite_differences():
     assert np.abs(_flat(same) - _flat(three)).max() < 1e-12
 
 
+def test_no_recompile_for_new_values(small_batch):
+    b = small_batch
+    x, index = _small_x()
+    batch_outputs(b.data, x, index, HARD_T, b.settings)
+    before = batch_outputs._cache_size()
+    x2, _ = _small_x(thr=0.6, fs=FS * 1.01, scale=1.05)
+    batch_outputs(b.data, x2, index, 0.05, b.settings)
+    assert batch_outputs._cache_size() == before
+
+
 def test_threshold_gradient_is_nonzero_at_operating_temperature(small_batch):
     b = small_batch
     x, index = _small_x()
@@ -312,40 +190,60 @@ def test_single_stride_and_padded_slots_are_finite():
 
 
 def test_strapdown_equals_the_stages_one_after_another(small_batch):
-    """The fused scan (AHRS, gravity removal, velocity recurrence) against the stage
-    functions run in turn, with their derivatives; and the AHRS start against the
-    runtime's loop at the build rate and at another rate."""
+    """The fused scan that production runs (AHRS, gravity removal, velocity recurrence,
+    drift removal, position) against the stage functions run in turn, with their
+    derivatives; and the AHRS start against the runtime's loop at the build rate and at
+    another rate."""
     from calib import integration, orientation
     from pipeline.orientation import initial_quaternion
 
     b = small_batch
+    s = b.settings
     d = jax.tree_util.tree_map(lambda a: a[0], b.data)
     rng = np.random.default_rng(0)
-    w = jnp.asarray(rng.uniform(0.0, 1.0, d.acc.shape[0]))
-    bias = orientation.gyro_bias(d.gyr, d.init_mask)
-    init_acc = np.asarray(d.acc)[np.asarray(d.init_mask) > 0].mean(axis=0)
+    w = jnp.asarray(rng.uniform(0.0, 1.0, d.acc_m_s2.shape[0]))
+    init_acc = np.asarray(d.acc_m_s2)[np.asarray(d.init.mask) > 0].mean(axis=0)
     for fs in (FS, FS * 1.01):
-        q0 = orientation.initial_quaternion(d.q_init, d.dq_init_dfs, d.fs_build, fs)
+        q0 = orientation.initial_orientation(d.gyr_rad_s, fs, init=d.init).q_init
         ref = initial_quaternion(init_acc, fs)
         assert 2 * np.arccos(min(1.0, abs(float(np.dot(np.asarray(q0), ref))))) < 2e-6
 
     def fused(fs, w):
-        q0 = orientation.initial_quaternion(d.q_init, d.dq_init_dfs, d.fs_build, fs)
-        u, c, _ = integration.strapdown(
-            q0, d.gyr - bias, d.acc, w, fs, kp_stance=0.5, kp_motion=0.0
+        start = orientation.initial_orientation(d.gyr_rad_s, fs, init=d.init)
+        res, _ = integration.strapdown(
+            d.acc_m_s2,
+            d.gyr_rad_s - start.gyr_bias_rad_s,
+            fs,
+            w,
+            q_init=start.q_init,
+            kp_stance=s.kp_stance,
+            kp_motion=s.kp_motion,
+            valid=d.valid,
+            scale=1.02,
         )
-        return integration.remove_drift(u, c, w, jnp.zeros_like(u), d.valid)
+        return res
 
     def staged(fs, w):
-        q0 = orientation.initial_quaternion(d.q_init, d.dq_init_dfs, d.fs_build, fs)
-        q = orientation.mahony(d.acc, d.gyr - bias, fs, w, q_init=q0, kp_stance=0.5, kp_motion=0.0)
-        return integration.integrate(integration.earth_acceleration(q, d.acc), w, fs, d.valid)[0]
+        q, _ = orientation.estimate_orientation(
+            d.acc_m_s2,
+            d.gyr_rad_s,
+            fs,
+            w,
+            init=d.init,
+            kp_stance=s.kp_stance,
+            kp_motion=s.kp_motion,
+        )
+        a_e = integration.earth_acceleration(q, d.acc_m_s2)
+        return integration.integrate(a_e, w, fs, valid=d.valid, scale=1.02)
 
     args = (jnp.asarray(FS), w)
     tangents = (jnp.asarray(1.0), jnp.asarray(rng.normal(size=w.shape)))
-    (va, ta), (vb, tb) = (jax.jvp(f, args, tangents) for f in (fused, staged))
-    assert np.abs(np.asarray(va - vb)).max() < 1e-9 * np.abs(np.asarray(vb)).max()
-    assert np.abs(np.asarray(ta - tb)).max() < 1e-7 * np.abs(np.asarray(tb)).max()
+    (ra, ta), (rb, tb) = (jax.jvp(f, args, tangents) for f in (fused, staged))
+    for name in ("velocity_m_s", "position_m"):
+        va, vb = np.asarray(getattr(ra, name)), np.asarray(getattr(rb, name))
+        dta, dtb = np.asarray(getattr(ta, name)), np.asarray(getattr(tb, name))
+        assert np.abs(va - vb).max() < 1e-9 * np.abs(vb).max(), name
+        assert np.abs(dta - dtb).max() < 1e-7 * np.abs(dtb).max(), name
 
 
 def test_a_recording_of_several_bouts_is_refused_with_a_clear_error():
@@ -359,3 +257,24 @@ def test_a_recording_of_several_bouts_is_refused_with_a_clear_error():
     )
     with pytest.raises(FitError, match="walking bouts"):
         build_batch([(LegKey("two", "1", "left", ""), rec, FS, LegParams())])
+
+
+def test_the_twin_refuses_what_it_cannot_run_with_the_package_errors():
+    """Each refusal of the twin's set-up is a :class:`pipeline.errors.GaitcalError`
+    (exit code 2 on the command line), with its message."""
+    from pipeline.errors import FitError, InputError
+
+    walk = _walk()
+    key = LegKey("walk", "1", "left", "")
+    # an AHRS the twin does not implement (reachable with calibrate's LegParams base)
+    with pytest.raises(InputError, match="'mahony' AHRS only"):
+        build_batch([(key, walk, FS, LegParams(ahrs="vqf"))])
+    # more contacts than slots (a fit's rebuild at values that find more contacts)
+    with pytest.raises(FitError, match="contacts do not fit in 2 slots"):
+        build_batch([(key, walk, FS, LegParams())], n_contacts=2)
+    with pytest.raises(FitError, match="shorter than the recording"):
+        build_batch([(key, walk, FS, LegParams())], n_buffer=100)
+    with pytest.raises(FitError, match="no legs to batch"):
+        build_batch([])
+    with pytest.raises(FitError, match="same non-fitted settings"):
+        build_batch([(key, walk, FS, LegParams()), (key, walk, FS, LegParams(zupt="pivot"))])
