@@ -22,12 +22,11 @@ from pipeline.errors import FitError
 from pipeline.orientation import initial_quaternion, initial_rest
 from pipeline.params import LegParams
 from pipeline.process import pivot_vector, process_leg
-from pipeline.stance import PADLEN, rest_level
 
 from ._jax import jnp
 from .events import contact_slots
 from .orientation import InitialRest
-from .stance import StanceEdges, extension
+from .stance import StanceEdges, magnitude_buffer
 
 __all__ = ["LegData", "build_leg", "stack_legs"]
 
@@ -39,6 +38,8 @@ class LegData(NamedTuple):
     """``(N, 3)`` sensor-frame specific force, padded with rest."""
     gyr_rad_s: np.ndarray
     """``(N, 3)`` sensor-frame angular rate, bias not removed, padded with zeros."""
+    mag_ext_m_s2: np.ndarray
+    """``(P + N + P,)`` the stance filter's input (:func:`calib.stance.magnitude_buffer`)."""
     edges: StanceEdges
     """The stance filters' edge extension (:mod:`calib.stance`)."""
     n: np.ndarray
@@ -86,15 +87,7 @@ def build_leg(
             " of 5 s or more inside it); the fit handles one bout per recording: cut the"
             " recording at the rest, or check the stationary threshold"
         )
-    m = PADLEN[params.filter_edge] + N + PADLEN[params.filter_edge]
-    mag = np.linalg.norm(acc_m_s2, axis=1)
-    if params.filter_edge == "rest":
-        # the low-pass input is the deviation from the rest level, extended by its own
-        level = rest_level(mag, fs_hz)
-        ext = extension(n, m, "rest", rest_level(np.abs(mag - level), fs_hz))
-    else:
-        level = 0.0
-        ext = extension(n, m, params.filter_edge, None)
+    mag_ext, edges = magnitude_buffer(acc_m_s2, fs_hz, N, params.filter_edge)
     acc = np.tile([0.0, 0.0, GRAVITY_M_S2], (N, 1))
     acc[:n] = acc_m_s2
     gyr = np.zeros((N, 3))
@@ -107,7 +100,8 @@ def build_leg(
     return LegData(
         acc,
         gyr,
-        StanceEdges(ext, ext, np.asarray(level)),
+        mag_ext,
+        edges,
         np.asarray(n),
         np.arange(N) < n,
         InitialRest(init, q_init, dq_init, np.asarray(float(fs_hz))),

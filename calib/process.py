@@ -127,7 +127,7 @@ def leg_and_radius_tangent(
     threshold, fs, scale, radius = values
     s = settings
     w, _ = stance.detect_stance(
-        data.acc_m_s2,
+        data.mag_ext_m_s2,
         fs,
         threshold,
         edges=data.edges,

@@ -10,6 +10,13 @@ valid ones as the runtime extends the signal (rest level, or odd reflection). Th
 backward pass of each filter restarts at the leg's own last extension sample, so
 padding never reaches valid samples and the result equals the runtime's filter on the
 unpadded signal.
+
+Where the runtime's :func:`pipeline.stance.detect_stance` takes ``acc_m_s2``, the twin's
+takes the magnitude buffer that the runtime derives from it before any rate-dependent
+step: ``|a|`` extended for the high-pass, or in ``"rest"`` mode the extended deviation
+``| |a| - rest level |`` (the low-pass input). It depends on the data alone, so
+:func:`magnitude_buffer` makes it once, when the structure is built, rather than at every
+evaluation.
 """
 
 from __future__ import annotations
@@ -20,7 +27,7 @@ import jax
 import numpy as np
 
 from pipeline.errors import InputError
-from pipeline.stance import PADLEN
+from pipeline.stance import PADLEN, rest_level
 
 from ._jax import jnp, linear_recurrence
 
@@ -29,6 +36,7 @@ __all__ = [
     "StanceEdges",
     "StanceInfo",
     "extension",
+    "magnitude_buffer",
     "butter1",
     "filtfilt",
     "filtered_magnitude",
@@ -83,15 +91,52 @@ def extension(n: int, m: int, edge: str, level: float | None) -> Extension:
 
 
 class StanceEdges(NamedTuple):
-    """What the runtime's stance filter decides from the data alone, fixed at build time."""
+    """The edge extensions of the stance filters, fixed at build time."""
 
     ext_hp: Extension
     """Extension of the high-pass input ``|a|`` (the seed's modes)."""
     ext_lp: Extension
     """Extension of the low-pass input (in ``"rest"`` mode: by its rest level)."""
-    rest_level_m_s2: np.ndarray
-    """Scalar: the rest level of ``|a|`` (:func:`pipeline.stance.rest_level`) that
-    ``"rest"`` mode subtracts (0 in the seed's modes)."""
+
+
+def magnitude_buffer(
+    acc_m_s2: np.ndarray, fs_hz: float, n_buffer: int, edge: str
+) -> tuple[np.ndarray, StanceEdges]:
+    """The input of :func:`filtered_magnitude` and its extensions, numpy, at build time.
+
+    Parameters
+    ----------
+    acc_m_s2:
+        ``(n, 3)`` specific force of the recording (valid samples only).
+    fs_hz:
+        The rate of the build (it sets the rest level's window, as in the runtime).
+    n_buffer:
+        ``N >= n``, the leg's buffer length.
+    edge:
+        The edge mode (:data:`pipeline.stance.PADLEN`).
+
+    Returns
+    -------
+    mag_ext_m_s2, edges:
+        ``(P + N + P,)`` extended ``|a|`` (or its deviation from the rest level in
+        ``"rest"`` mode), and the extensions.
+    """
+    n = acc_m_s2.shape[0]
+    p = PADLEN[edge]
+    m = p + n_buffer + p
+    mag = np.linalg.norm(acc_m_s2, axis=1)
+    buf = np.zeros(m)
+    if edge == "rest":
+        # the deviation from the rest level is data only; the low-pass input is ready
+        dev = np.abs(mag - rest_level(mag, fs_hz))
+        ext_lp = extension(n, m, "rest", rest_level(dev, fs_hz))
+        ext_hp = ext_lp
+        buf[p : p + n] = dev
+    else:
+        ext_hp = extension(n, m, edge, None)
+        ext_lp = ext_hp
+        buf[p : p + n] = mag
+    return ext_hp.extend(buf), StanceEdges(ext_hp, ext_lp)
 
 
 class StanceInfo(NamedTuple):
@@ -147,21 +192,22 @@ def filtfilt(b, a, x_ext, end_ext):
     return yr[::-1]
 
 
-def filtered_magnitude(acc_m_s2, fs_hz, *, edges: StanceEdges, hp_cutoff_hz, lp_cutoff_hz, edge):
+def filtered_magnitude(
+    mag_ext_m_s2, fs_hz, *, edges: StanceEdges, hp_cutoff_hz, lp_cutoff_hz, edge
+):
     """Filtered acceleration-magnitude deviation ``m_t`` in m/s^2, shape ``(N,)``.
 
-    As :func:`pipeline.stance.filtered_magnitude` on the valid samples of the ``(N, 3)``
-    buffer ``acc_m_s2``; ``edges`` holds the extensions (and rest level) the runtime
-    takes from the data, ``edge`` names the mode (static).
+    As :func:`pipeline.stance.filtered_magnitude` on the valid samples, from the
+    ``(P + N + P,)`` buffer of :func:`magnitude_buffer` (and its ``edges``); ``edge``
+    names the mode (static).
     """
     pad = PADLEN[edge]
-    n_buf = acc_m_s2.shape[0]
-    mag = jnp.pad(jnp.sqrt(jnp.sum(acc_m_s2 * acc_m_s2, axis=1)), (pad, pad))
+    n_buf = mag_ext_m_s2.shape[0] - 2 * pad
     if edge == "rest":
-        r_ext = edges.ext_lp.extend(jnp.abs(mag - edges.rest_level_m_s2))
+        r_ext = mag_ext_m_s2
     else:
         b, a = butter1(hp_cutoff_hz, fs_hz, "high")
-        hp = filtfilt(b, a, edges.ext_hp.extend(mag), edges.ext_hp.end_ext)
+        hp = filtfilt(b, a, mag_ext_m_s2, edges.ext_hp.end_ext)
         r_ext = edges.ext_lp.extend(jnp.abs(hp))
     b, a = butter1(lp_cutoff_hz, fs_hz, "low")
     return filtfilt(b, a, r_ext, edges.ext_lp.end_ext)[pad : pad + n_buf]
@@ -173,7 +219,7 @@ def stance_weight(magnitude_m_s2, threshold_m_s2, temperature_m_s2):
 
 
 def detect_stance(
-    acc_m_s2,
+    mag_ext_m_s2,
     fs_hz,
     threshold_m_s2,
     *,
@@ -190,8 +236,9 @@ def detect_stance(
 
     Parameters
     ----------
-    acc_m_s2:
-        ``(N, 3)`` specific force in the sensor frame (a leg's buffer).
+    mag_ext_m_s2:
+        ``(P + N + P,)`` the magnitude buffer of a leg (:func:`magnitude_buffer`): what
+        the runtime derives from ``acc_m_s2`` before any rate-dependent step.
     fs_hz:
         Rate used for the filter cutoffs (the effective rate), traced.
     threshold_m_s2:
@@ -202,7 +249,7 @@ def detect_stance(
         Width of the soft threshold.
     """
     m = filtered_magnitude(
-        acc_m_s2,
+        mag_ext_m_s2,
         fs_hz,
         edges=edges,
         hp_cutoff_hz=hp_cutoff_hz,

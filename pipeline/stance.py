@@ -15,7 +15,7 @@ subtracts, in effect, a constant baseline ``2 x[n-1] - x[n-1-pad]`` set by singl
 at the end of the recording. On the real x-IMU files (rest noise of ``|a|`` about
 0.12 m/s^2 SD) that baseline is off by up to 0.4 m/s^2, 80 % of the seed's threshold:
 whether a recording starts in stance, and how many stances are found, depends on one
-noisy sample and on the padding (MATLAB 3, scipy 6; measured in ``tests/test_stance.py``).
+noisy sample and on the padding (MATLAB 3, scipy 6; measured in ``tests/test_stages.py``).
 
 gaitcal's default, ``"rest"``, takes that baseline for what it is meant to be, the
 sensor's own reading at rest: ``|a|`` minus its rest level (the median of ``|a|`` over the

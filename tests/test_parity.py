@@ -121,7 +121,7 @@ def _twin_stages(data, values: LegValues, temperature_m_s2, s):
     orientation."""
     leg = twin_process_leg(data, values, temperature_m_s2, s)
     w, sinfo = stance.detect_stance(
-        data.acc_m_s2,
+        data.mag_ext_m_s2,
         values.fs_hz,
         values.threshold_m_s2,
         edges=data.edges,
