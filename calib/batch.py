@@ -69,13 +69,16 @@ def build_batch(
     n_contacts: int | None = None,
     n_slots: int | None = None,
     buffer_step: int = 512,
+    results: list | None = None,
 ) -> Batch:
     """Pad ``(key, recording, rate, params)`` legs to one shape.
 
     ``n_buffer`` and ``n_contacts`` default to the longest leg (rounded up to
     ``buffer_step`` samples, so that studies of similar length share a compiled
     function); ``n_slots`` pads the batch with copies of its last leg (masked by the
-    caller), so that batches of fewer legs keep the compiled shape.
+    caller), so that batches of fewer legs keep the compiled shape. ``results``: the
+    runtime's result for each leg at its rate and params, where the caller has run it
+    already (:func:`calib.layout.build_leg`; it is not run again for the structure).
     """
     if not legs:
         raise FitError("no legs to batch: the study has no leg recordings to fit")
@@ -93,8 +96,8 @@ def build_batch(
         k = max(process_leg(r.acc_m_s2, r.gyr_rad_s, fs, p).contacts.size for _, r, fs, p in legs)
         n_contacts = max(2, round_up(k, 8))
     data = [
-        build_leg(r.acc_m_s2, r.gyr_rad_s, fs, p, n_buffer=N, n_contacts=n_contacts)
-        for _, r, fs, p in legs
+        build_leg(r.acc_m_s2, r.gyr_rad_s, fs, p, n_buffer=N, n_contacts=n_contacts, result=res)
+        for (_, r, fs, p), res in zip(legs, results or [None] * len(legs), strict=True)
     ]
     keys = [k for k, _, _, _ in legs]
     fs_build = [fs for _, _, fs, _ in legs]

@@ -68,7 +68,7 @@ class IntegrationInfo(NamedTuple):
     """``(N, 3)`` the velocity held in stance, ``vref`` (zero for the plain update)."""
 
 
-_G = jnp.array([0.0, 0.0, GRAVITY_M_S2])
+_G = (0.0, 0.0, GRAVITY_M_S2)  # an array at each use: made on import it could be float32
 
 
 def rotate(q, v):
@@ -81,7 +81,7 @@ def rotate(q, v):
 
 def earth_acceleration(q, acc_m_s2):
     """Earth-frame acceleration with gravity removed, ``(N, 3)`` m/s^2."""
-    return rotate(q, acc_m_s2) - _G
+    return rotate(q, acc_m_s2) - jnp.asarray(_G)
 
 
 def pivot_velocity(q, gyr_rad_s, r_sensor_m):

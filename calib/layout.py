@@ -66,8 +66,12 @@ def build_leg(
     n_buffer: int | None = None,
     n_contacts: int | None = None,
     ic_feature: str = "jerkage",
+    result=None,
 ) -> LegData:
     """Run the runtime once at ``params`` to fix the structure; pad to ``n_buffer``.
+
+    ``result``: the runtime's result at ``fs_hz`` and ``params`` (and ``ic_feature``),
+    where the caller has it already; it is not run again.
 
     Raises
     ------
@@ -79,7 +83,9 @@ def build_leg(
     N = n if n_buffer is None else n_buffer
     if N < n:
         raise FitError(f"buffer {N} shorter than the recording ({n})")
-    res = process_leg(acc_m_s2, gyr_rad_s, fs_hz, params, ic_feature=ic_feature)
+    res = result
+    if res is None:
+        res = process_leg(acc_m_s2, gyr_rad_s, fs_hz, params, ic_feature=ic_feature)
     if res.bouts.shape[0] != 1:
         raise FitError(
             f"at threshold {params.stationary_threshold_m_s2:.3g} m/s^2 and {fs_hz:.6g} Hz the"

@@ -79,6 +79,7 @@ def _flat(out):
     )
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("temperature", [0.2, 0.05, 0.02])
 def test_gradients_match_finite_differences(small_batch, temperature):
     b = small_batch
@@ -102,6 +103,7 @@ def test_gradients_match_finite_differences(small_batch, temperature):
         assert np.abs(J[:, k] - fd).max() < 1e-4 * scale, (k, temperature)
 
 
+@pytest.mark.slow
 def test_pivot_radius_column_matches_finite_differences():
     """With the pivot-aware update and a fourth value per leg (the radius), the Jacobian's
     four columns against central differences; the radius column is nonzero, and equal
@@ -154,6 +156,7 @@ def test_no_recompile_for_new_values(small_batch):
     assert batch_outputs._cache_size() == before
 
 
+@pytest.mark.slow
 def test_threshold_gradient_is_nonzero_at_operating_temperature(small_batch):
     b = small_batch
     x, index = _small_x()
@@ -162,6 +165,7 @@ def test_threshold_gradient_is_nonzero_at_operating_temperature(small_batch):
     assert np.abs(g).max() > 1e-3  # metres of stride per m/s^2 of threshold
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", ["no stance", "all stance", "large threshold"])
 def test_edge_cases_are_finite(small_batch, case):
     b = small_batch
@@ -172,6 +176,7 @@ def test_edge_cases_are_finite(small_batch, case):
         assert np.isfinite(np.asarray(leaf, dtype=float)).all(), case
 
 
+@pytest.mark.slow
 def test_single_stride_and_padded_slots_are_finite():
     params = LegParams()
     one = _walk(n_strides=2, seed=3)
@@ -189,6 +194,7 @@ def test_single_stride_and_padded_slots_are_finite():
     assert abs(float(hard.length_m[0, 0]) - ref.strides.length_m[0]) < 1e-6
 
 
+@pytest.mark.slow
 def test_strapdown_equals_the_stages_one_after_another(small_batch):
     """The fused scan that production runs (AHRS, gravity removal, velocity recurrence,
     drift removal, position) against the stage functions run in turn, with their
