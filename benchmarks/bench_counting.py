@@ -1,9 +1,6 @@
 """Counting the fit's evaluations: a copy of the fit's residual that reports each call
-through a host callback, and :func:`counted`, the one place that puts it into
-:mod:`calib.fit` (it swaps the module's residual and its jits for the time of one run).
-
-When :func:`calib.fit.solve` takes its residual as an argument, :func:`counted` becomes
-a call with :func:`_counting_residual_fn`'s residual instead of the swap.
+through a host callback, and :func:`counted`, which hands it to a run (the fit's
+functions take their residual as an argument: nothing in :mod:`calib.fit` is patched).
 """
 
 from __future__ import annotations
@@ -37,6 +34,7 @@ def _counting_residual_fn():
     import jax
 
     from calib import fit as F
+    from calib.batch import leg_values
     from calib.objectives import residuals
     from calib.twin import batch_differentiable
 
@@ -66,18 +64,11 @@ def _counting_residual_fn():
             args
         )
         vals = F._values(init, lo, hi, free_idx, u)
-        return counted(data, vals[index], vals[rate_idx], targets, temperature, settings, weights)
+        return counted(
+            data, leg_values(vals, index), vals[rate_idx], targets, temperature, settings, weights
+        )
 
     return fn
-
-
-@functools.cache
-def _counting_jits():
-    import equinox as eqx
-    import jax
-
-    fn = _counting_residual_fn()
-    return eqx.filter_jit(fn), eqx.filter_jit(jax.jacfwd(fn))
 
 
 def first_hit(events, t0, target, temperature):
@@ -94,21 +85,12 @@ def first_hit(events, t0, target, temperature):
 
 
 def counted(run):
-    """``run()`` with :mod:`calib.fit` using the counting residual; (result, events, start
-    time)."""
+    """``run(residual)`` with the counting residual; (result, events, start time)."""
     import jax
 
-    from calib import fit as F
-
     fn = _counting_residual_fn()
-    saved = F._residual_fn, F._residual_jit, F._jacobian_jit
-    F._residual_fn, F._residual_jit = fn, _counting_jits()[0]
-    F._jacobian_jit = _counting_jits()[1]
     _EVENTS.clear()
     t0 = time.perf_counter()
-    try:
-        out = run()
-        jax.effects_barrier()
-    finally:
-        F._residual_fn, F._residual_jit, F._jacobian_jit = saved
+    out = run(fn)
+    jax.effects_barrier()
     return out, list(_EVENTS), t0

@@ -147,9 +147,9 @@ def run():
     # start, the first compiled call of this process (cold), then warm; (b) calib.fit.solve
     # (3 threshold starts at the softest temperature, annealed to the final one, then
     # standard errors), whose first call reuses the Levenberg-Marquardt loop compiled in (a)
-    def lm1():
-        sol, _, _ = F._least_squares(jnp.asarray(u0), F._args(problem, T), 40)
-        r = F.residual_vector(problem, sol.value, T)
+    def lm1(residual=F.residual_fn):
+        sol, _, _ = F._least_squares(jnp.asarray(u0), F._args(problem, T), 40, residual)
+        r = F.residual_vector(problem, sol.value, T, residual=residual)
         return float(0.5 * r @ r)
 
     lm1_cold = _time(lm1)
@@ -166,8 +166,8 @@ def run():
     # the counting copies: compile once, then counted warm runs (events with host times)
     counted(lm1)
     lm1_cost_c, ev_lm1, t0_lm1 = counted(lm1)
-    counted(lambda: F.solve(problem))
-    fr_c, ev_solve, t0_solve = counted(lambda: F.solve(problem))
+    counted(lambda res: F.solve(problem, residual=res))
+    fr_c, ev_solve, t0_solve = counted(lambda res: F.solve(problem, residual=res))
     assert abs(fr_c.cost_after - target_twin) <= 1e-9 * max(1.0, target_twin)
     assert abs(lm1_cost_c - lm1_cost) <= 1e-9 * max(1.0, lm1_cost)
     t_solve_counted = ev_solve[-1][3] - t0_solve
@@ -436,8 +436,8 @@ def _fit_spread(g1, nm, step, budget, seeds=(1, 2, 3, 4)):
         n_free = int(problem.free.sum())
         target = 1.01 * F.solve(problem).cost_after
 
-        def lm1(problem=problem, n_free=n_free):
-            F._least_squares(jnp.zeros(n_free), F._args(problem, T), 40)
+        def lm1(residual, problem=problem, n_free=n_free):
+            F._least_squares(jnp.zeros(n_free), F._args(problem, T), 40, residual)
 
         _, events, t0 = counted(lm1)
         hit = first_hit(events, t0, target, T)

@@ -21,22 +21,30 @@ The residual is an argument of :func:`solve` (and of the functions it calls):
 
 from __future__ import annotations
 
-import functools
-from collections.abc import Callable
 from dataclasses import dataclass, replace
 
-import equinox as eqx
-import jax
 import numpy as np
 import optimistix as optx
 
 from pipeline.errors import FitError
 
-from ._bounded import dvalue_dz, logit_bounded, sigmoid_bounded
+from ._bounded import dvalue_dz, logit_bounded
 from ._jax import jnp
 from .batch import Batch
-from .objectives import Targets, residuals, weight_vector
-from .twin import batch_differentiable
+from .edges import one_sided_edges
+from .objectives import Targets
+from .residual import (  # noqa: F401  (re-exported: the fit's residual and its helpers)
+    Residual,
+    _args,
+    _init_bounds,
+    _jacobian_jit,
+    _residual_fn,
+    _residual_jit,
+    _values,
+    compiled,
+    residual_args,
+    residual_fn,
+)
 
 __all__ = [
     "Param",
@@ -179,68 +187,6 @@ class FitResult:
         return None, reason
 
 
-def _init_bounds(problem: FitProblem):
-    init = np.array([p.init for p in problem.params])
-    lo = np.array([p.bounds[0] for p in problem.params])
-    hi = np.array([p.bounds[1] for p in problem.params])
-    return jnp.asarray(init), jnp.asarray(lo), jnp.asarray(hi)
-
-
-def _values(init, lo, hi, free_idx, u):
-    """Physical values: ``init`` for fixed entries, the bounded map of ``u`` for free ones."""
-    z0 = logit_bounded(init, lo, hi)
-    shift = jnp.zeros_like(init).at[free_idx].set(u, unique_indices=True)
-    free = jnp.zeros(init.shape, bool).at[free_idx].set(True, unique_indices=True)
-    return jnp.where(free, sigmoid_bounded(z0 + shift, lo, hi), init)
-
-
-# The fit's weighted residuals (calib.objectives.residuals) at parameters u, (n_free,),
-# with args from residual_args: the default residual of solve (public as residual_fn).
-def _residual_fn(u, args):
-    (data, targets, init, lo, hi, free_idx, index, rate_idx, temperature, settings, weights) = args
-    vals = _values(init, lo, hi, free_idx, u)
-    out = batch_differentiable(data, vals[index], temperature, settings)
-    return residuals(out, data.stride_mask, vals[rate_idx], targets, weights)
-
-
-#: Residual functions take ``(u, args)``; ``args`` is :func:`residual_args`'s tuple.
-Residual = Callable
-residual_fn: Residual = _residual_fn
-
-
-@functools.cache
-def compiled(residual: Residual):
-    """``(value, jacobian)``: ``residual`` and its forward-mode Jacobian, each jitted once
-    per residual function (``filter_jit``: the settings in ``args`` are Python values,
-    hence static)."""
-    return eqx.filter_jit(residual), eqx.filter_jit(jax.jacfwd(residual))
-
-
-def _args(problem: FitProblem, temperature: float):
-    b = problem.batch
-    init, lo, hi = _init_bounds(problem)
-    return (
-        b.data,
-        jax.tree_util.tree_map(jnp.asarray, problem.targets),
-        init,
-        lo,
-        hi,
-        jnp.asarray(np.flatnonzero(problem.free)),
-        jnp.asarray(problem.index),
-        jnp.asarray(problem.rate_index),
-        jnp.asarray(temperature),
-        b.settings,
-        jnp.asarray(weight_vector(problem.weights)),
-    )
-
-
-#: The ``args`` of a residual function for a problem at a stance temperature (m/s^2): the
-#: batch's data, the targets, the parameters' starts and bounds, the index maps, the
-#: temperature, the twin's settings and the objectives' weights.
-residual_args = _args
-_residual_jit, _jacobian_jit = compiled(residual_fn)  # the names benchmarks/run.py uses
-
-
 def residual_vector(
     problem: FitProblem, u, temperature: float, *, residual: Residual = residual_fn
 ) -> np.ndarray:
@@ -347,8 +293,6 @@ def solve(
     gain = gauss_newton_gain(J, r)
     converged, msg = convergence(ok_all, gain)
     values, se, reasons = _uncertainty(problem, u, r, J)
-    from .edges import one_sided_edges  # calib.edges imports this module
-
     edges = one_sided_edges(
         problem,
         u=np.asarray(u),

@@ -1,0 +1,88 @@
+"""The fit's residual: the objectives' weighted residuals of the twin at a parameter
+vector ``u`` (the free parameters in the bounded, unconstrained parameterisation), its
+arguments for a problem at a stance temperature, and its compiled value and Jacobian.
+
+Kept apart from :mod:`calib.fit` so that the checks made at a fit's result
+(:mod:`calib.edges`) use the same residual without importing the solver.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Callable
+from typing import TYPE_CHECKING
+
+import equinox as eqx
+import jax
+import numpy as np
+
+from ._bounded import logit_bounded, sigmoid_bounded
+from ._jax import jnp
+from .batch import leg_values
+from .objectives import residuals, weight_vector
+from .twin import batch_differentiable
+
+if TYPE_CHECKING:  # annotations only
+    from .fit import FitProblem
+
+
+def _init_bounds(problem: FitProblem):
+    init = np.array([p.init for p in problem.params])
+    lo = np.array([p.bounds[0] for p in problem.params])
+    hi = np.array([p.bounds[1] for p in problem.params])
+    return jnp.asarray(init), jnp.asarray(lo), jnp.asarray(hi)
+
+
+def _values(init, lo, hi, free_idx, u):
+    """Physical values: ``init`` for fixed entries, the bounded map of ``u`` for free ones."""
+    z0 = logit_bounded(init, lo, hi)
+    shift = jnp.zeros_like(init).at[free_idx].set(u, unique_indices=True)
+    free = jnp.zeros(init.shape, bool).at[free_idx].set(True, unique_indices=True)
+    return jnp.where(free, sigmoid_bounded(z0 + shift, lo, hi), init)
+
+
+# The fit's weighted residuals (calib.objectives.residuals) at parameters u, (n_free,),
+# with args from residual_args: the default residual of solve (public as residual_fn).
+def _residual_fn(u, args):
+    (data, targets, init, lo, hi, free_idx, index, rate_idx, temperature, settings, weights) = args
+    vals = _values(init, lo, hi, free_idx, u)
+    out = batch_differentiable(data, leg_values(vals, index), temperature, settings)
+    return residuals(out, data.stride_mask, vals[rate_idx], targets, weights)
+
+
+#: Residual functions take ``(u, args)``; ``args`` is :func:`residual_args`'s tuple.
+Residual = Callable
+residual_fn: Residual = _residual_fn
+
+
+@functools.cache
+def compiled(residual: Residual):
+    """``(value, jacobian)``: ``residual`` and its forward-mode Jacobian, each jitted once
+    per residual function (``filter_jit``: the settings in ``args`` are Python values,
+    hence static)."""
+    return eqx.filter_jit(residual), eqx.filter_jit(jax.jacfwd(residual))
+
+
+def _args(problem: FitProblem, temperature: float):
+    b = problem.batch
+    init, lo, hi = _init_bounds(problem)
+    return (
+        b.data,
+        jax.tree_util.tree_map(jnp.asarray, problem.targets),
+        init,
+        lo,
+        hi,
+        jnp.asarray(np.flatnonzero(problem.free)),
+        jnp.asarray(problem.index),
+        jnp.asarray(problem.rate_index),
+        jnp.asarray(temperature),
+        b.settings,
+        jnp.asarray(weight_vector(problem.weights)),
+    )
+
+
+#: The ``args`` of a residual function for a problem at a stance temperature (m/s^2): the
+#: batch's data, the targets, the parameters' starts and bounds, the index maps, the
+#: temperature, the twin's settings and the objectives' weights.
+residual_args = _args
+_residual_jit, _jacobian_jit = compiled(residual_fn)  # the default's compiled pair
