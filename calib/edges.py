@@ -5,16 +5,13 @@ side of each determined threshold, against the fit's Gauss-Newton quadratic ther
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ._bounded import logit_bounded
 from ._jax import jnp
+from .problem import FitProblem, Param
 from .residual import Residual, compiled, residual_args, residual_fn
-
-if TYPE_CHECKING:  # annotations only
-    from .fit import FitProblem, Param
 
 __all__ = ["ONE_SIDED_FACTOR", "Edge", "one_sided_edges"]
 

@@ -33,14 +33,19 @@ from ._jax import jnp
 from .batch import Batch
 from .edges import one_sided_edges
 from .objectives import Targets
+from .problem import (  # noqa: F401  (re-exported)
+    BOUNDS,
+    FitProblem,
+    Param,
+    _init_bounds,
+    _values,
+)
 from .residual import (  # noqa: F401  (re-exported: the fit's residual and its helpers)
     Residual,
     _args,
-    _init_bounds,
     _jacobian_jit,
     _residual_fn,
     _residual_jit,
-    _values,
     compiled,
     residual_args,
     residual_fn,
@@ -82,13 +87,6 @@ FALLBACK_TEMPERATURES = (0.02, 0.005)
 #: to 1.1e-6; of the same fits stopped after 3 or 8 steps per solve: 9.7e-4 to 2.1e-2.
 CONVERGED_GAIN = 1e-4
 
-#: Range of each kind of value, as (low, high); rates relative to the nominal rate.
-BOUNDS = {
-    "threshold": (0.05, 5.0),
-    "fs": (0.97, 1.03),
-    "scale": (0.8, 1.25),
-    "pivot_radius": (0.1, 0.5),
-}
 SOLVER_NAME = "optimistix.LevenbergMarquardt (rtol 1e-6, atol 1e-8)"
 
 
@@ -98,56 +96,6 @@ def lm_solver() -> optx.LevenbergMarquardt:
 
 
 FALLBACK_NAME = "optimistix.Dogleg (trust region) after a Levenberg-Marquardt failure"
-
-
-@dataclass(frozen=True)
-class Param:
-    """One fitted (or fixed) value."""
-
-    kind: str  # "threshold" | "fs" | "scale" | "pivot_radius"
-    owner: str  # device id (fs, scale) or subject (threshold, pivot_radius)
-    side: str  # side worn (devices), or leg ("left", "right", "both") for thresholds; "both"
-    # for pivot radii
-    init: float
-    free: bool = True
-    reason: str | None = None  # why it is fixed or undetermined
-    nominal: float = 1.0  # rates: the nominal rate the bounds are relative to
-
-    @property
-    def bounds(self) -> tuple[float, float]:
-        lo, hi = BOUNDS[self.kind]
-        if self.kind == "fs":
-            return lo * self.nominal, hi * self.nominal
-        return lo, hi
-
-    @property
-    def name(self) -> str:
-        unit = {
-            "threshold": "stationary_threshold_m_s2",
-            "fs": "fs_effective_hz",
-            "scale": "scale",
-            "pivot_radius": "pivot_radius_m",
-        }[self.kind]
-        return f"{self.owner}:{self.side}:{unit}"
-
-
-@dataclass(frozen=True)
-class FitProblem:
-    params: tuple[Param, ...]
-    index: np.ndarray  # (L, 3) into params: threshold, fs, scale of each leg; (L, 4) with
-    # the pivot radius where it is fitted
-    batch: Batch
-    targets: Targets
-    weights: dict[str, float]
-    rate_index: np.ndarray  # (D,) params index of each rate in targets.fs_ts_*
-
-    @property
-    def free(self) -> np.ndarray:
-        return np.array([p.free for p in self.params])
-
-    def values(self, u) -> jnp.ndarray:
-        init, lo, hi = _init_bounds(self)
-        return _values(init, lo, hi, jnp.asarray(np.flatnonzero(self.free)), jnp.asarray(u))
 
 
 @dataclass(frozen=True)

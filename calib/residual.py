@@ -10,35 +10,16 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Callable
-from typing import TYPE_CHECKING
 
 import equinox as eqx
 import jax
 import numpy as np
 
-from ._bounded import logit_bounded, sigmoid_bounded
 from ._jax import jnp
 from .batch import leg_values
 from .objectives import residuals, weight_vector
+from .problem import FitProblem, _init_bounds, _values
 from .twin import batch_differentiable
-
-if TYPE_CHECKING:  # annotations only
-    from .fit import FitProblem
-
-
-def _init_bounds(problem: FitProblem):
-    init = np.array([p.init for p in problem.params])
-    lo = np.array([p.bounds[0] for p in problem.params])
-    hi = np.array([p.bounds[1] for p in problem.params])
-    return jnp.asarray(init), jnp.asarray(lo), jnp.asarray(hi)
-
-
-def _values(init, lo, hi, free_idx, u):
-    """Physical values: ``init`` for fixed entries, the bounded map of ``u`` for free ones."""
-    z0 = logit_bounded(init, lo, hi)
-    shift = jnp.zeros_like(init).at[free_idx].set(u, unique_indices=True)
-    free = jnp.zeros(init.shape, bool).at[free_idx].set(True, unique_indices=True)
-    return jnp.where(free, sigmoid_bounded(z0 + shift, lo, hi), init)
 
 
 # The fit's weighted residuals (calib.objectives.residuals) at parameters u, (n_free,),
