@@ -181,6 +181,9 @@ class MocapRecording:
         The lab axis that points up (``"x"``, ``"y"`` or ``"z"``).
     source:
         The file it was read from.
+    notes:
+        What the reader found and left out (e.g. a C3D file's joint angles and segment
+        axes stored as points, which are not markers).
     """
 
     positions_m: np.ndarray
@@ -189,6 +192,7 @@ class MocapRecording:
     time_s: np.ndarray | None = None
     up: str = "z"
     source: str = ""
+    notes: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         src = self.source or "mocap"

@@ -152,6 +152,13 @@ class RawImu:
     packet_gaps:
         For ``counter_kind == "packet"``: a function of the (deduplicated) counter that
         returns ``(positions, n_missing, notes)``.
+    fs_stated_hz, fs_stated_name:
+        The rate the file itself states (Xsens ``// Update Rate:``), and where: it is the
+        nominal rate when none is given, and a different one given is refused.
+    gyr_unit_measured:
+        The angular-rate unit that the file's own orientation quaternions imply (or
+        None): a stated or assumed unit that disagrees is refused unless ``gyr_unit`` is
+        given.
     """
 
     path: Path
@@ -171,6 +178,9 @@ class RawImu:
     packet_gaps: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, list[str]]] | None = None
     notes: list[str] = field(default_factory=list)
     require_gravity_check: bool = False
+    fs_stated_hz: float | None = None
+    fs_stated_name: str = ""
+    gyr_unit_measured: str | None = None
 
 
 def _settle_units(
@@ -190,6 +200,13 @@ def _settle_units(
         raise InputError(
             f"'{raw.path}': the {raw.fmt} file does not state its angular-rate unit;"
             " pass gyr_unit='deg_s' or 'rad_s' (--gyr-unit)"
+        )
+    measured = raw.gyr_unit_measured
+    if gyr_unit is None and measured is not None and measured != gyr_u:
+        raise InputError(
+            f"'{raw.path}': the angular rates of this {raw.fmt} file, read as {gyr_u} ({raw.unit_source}),"
+            f" disagree with its own orientation quaternions, which turn as if they were in {measured};"
+            f" pass gyr_unit={measured!r} (--gyr-unit {measured}) if they are"
         )
     check = None
     if acc_u is None or (raw.require_gravity_check and acc_unit is None):
@@ -233,6 +250,17 @@ def finish(
     src = raw.path
     notes = list(raw.notes)
     n_rows = raw.acc.shape[0]
+    if raw.fs_stated_hz is not None:
+        stated = raw.fs_stated_hz
+        if fs_nominal_hz is None:
+            fs_nominal_hz = stated
+            notes.append(f"nominal rate {stated:g} Hz from the file's {raw.fs_stated_name}")
+        elif abs(fs_nominal_hz - stated) > 1e-6 * max(fs_nominal_hz, stated):
+            raise InputError(
+                f"'{src}': the file's {raw.fs_stated_name} says {stated:g} Hz but the nominal rate"
+                f" given (fs_nominal_hz, the manifest's fs_nominal_hz) is {fs_nominal_hz:g} Hz;"
+                " correct it or leave it out (an effective rate belongs in --fs or a calibration)"
+            )
     # 1. exact repeats, keyed on the time stamp, else on the counter.
     if raw.time_s is not None:
         key, key_name = raw.time_s, f"time stamp ('{raw.time_name}')"

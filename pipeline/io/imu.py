@@ -1,8 +1,9 @@
 """Read an IMU recording of any supported format into a :class:`~pipeline.types.LegRecording`.
 
 Formats: ``canonical`` (:mod:`pipeline.io.canonical`), ``ngimu``
-(:mod:`pipeline.io.ngimu`), ``ximu`` (:mod:`pipeline.io.ximu`) and ``gaitmap``
-(:mod:`pipeline.io.gaitmap`); each module's docstring says what it assumes and why. All
+(:mod:`pipeline.io.ngimu`), ``ximu`` (:mod:`pipeline.io.ximu`), ``gaitmap``
+(:mod:`pipeline.io.gaitmap`), ``xsens`` (:mod:`pipeline.io.xsens`) and ``gaittoolbox``
+(:mod:`pipeline.io.gaittoolbox`); each module's docstring says what it assumes and why. All
 share the repairs of :mod:`pipeline.io.repair` (exact duplicates dropped, gaps filled) and
 record what they found in the recording's :class:`~pipeline.types.ReadReport`.
 """
@@ -21,12 +22,14 @@ from ._common import finish
 from ._csv import read_text
 from .canonical import is_canonical_header, parse_canonical, parse_canonical_bytes
 from .gaitmap import is_gaitmap_header, parse_gaitmap
+from .gaittoolbox import is_gaittoolbox_text, parse_gaittoolbox
 from .ngimu import parse_ngimu
+from .xsens import is_xsens_text, parse_xsens
 from .ximu import parse_ximu
 
 __all__ = ["FORMATS", "detect_format", "read_imu"]
 
-FORMATS = ("canonical", "ngimu", "ximu", "gaitmap")
+FORMATS = ("canonical", "ngimu", "ximu", "gaitmap", "xsens", "gaittoolbox")
 
 
 def _first_rows(text: str, n: int = 2) -> list[tuple[str, ...]]:
@@ -57,6 +60,11 @@ def detect_format(path: str | os.PathLike, *, text: str | None = None) -> str:
     p = Path(path)
     if text is None:
         text = read_text(p)
+    if text.lstrip().startswith("//"):  # both formats open with '//' comment lines
+        if is_xsens_text(text):
+            return "xsens"
+        if is_gaittoolbox_text(text):
+            return "gaittoolbox"
     rows = _first_rows(text)
     first = rows[0] if rows else ()
     second = rows[1] if len(rows) > 1 else None
@@ -105,14 +113,14 @@ def read_imu(
     path:
         The file.
     fmt:
-        ``canonical``, ``ngimu``, ``ximu`` or ``gaitmap``; detected from the header when
-        None.
+        One of :data:`FORMATS`; detected from the header when None.
     side:
         ``left`` or ``right``: the leg it was worn on. In a gaitmap file with several
         sensors it also picks the sensor whose name holds that word (``left_sensor``)
         when ``sensor`` is not given.
     fs_nominal_hz:
-        The device's nominal rate (Hz); none of the formats states it.
+        The device's nominal rate (Hz). Only ``xsens`` and ``gaittoolbox`` files state
+        one; there it is taken from the file, and a different one given is refused.
     subject:
         Defaults to the file's stem.
     trial, device:
@@ -171,6 +179,10 @@ def read_imu(
             raw = parse_ngimu(p, text)
         elif fmt == "ximu":
             raw = parse_ximu(p, text)
+        elif fmt == "xsens":
+            raw = parse_xsens(p, text)
+        elif fmt == "gaittoolbox":
+            raw = parse_gaittoolbox(p, text)
         else:
             raw = parse_gaitmap(p, text, sensor=sensor, side=side)
     raw.notes.insert(0, f"format: {fmt}")

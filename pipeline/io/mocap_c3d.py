@@ -18,6 +18,21 @@ stamps are ``(first frame + k) / rate`` from the header's first frame (the first
 of a file is 0). Files that hold rotations (ezc3d's ``ROTATION`` extension with
 ``USED`` > 0) are refused: the structure check does not cover that section.
 
+Points that are not markers
+---------------------------
+C3D stores model outputs as points too. Two kinds are left out of the recording, and the
+recording's ``notes`` name them (:func:`classify_points` tells them apart):
+
+- points listed under one of the C3D type groups (``POINT:ANGLES``, ``FORCES``,
+  ``MOMENTS``, ``POWERS``, ``SCALARS``, ``REACTIONS``, and any group that
+  ``POINT:TYPE_GROUPS`` names): joint angles in degrees and the like, not positions in
+  ``POINT:UNITS`` (``PelvisAngles`` of the real gaittoolbox file read 179 "mm");
+- segment axis triads: three points ``<stem>X``, ``<stem>Y``, ``<stem>Z`` whose pairwise
+  distances are equal and constant, the tips of a segment's orthonormal axes drawn at a
+  fixed length from its origin (how gaittoolbox's exporter stores the segment
+  orientations ``qRPV``, ``qLSK``, ...: 46.2 mm axes, 65.4 mm apart, to 1e-3 mm).
+  Markers on a body are never placed that way.
+
 The writer stores float32 coordinates (C3D's float format) in ``length_unit`` (``mm``
 by default) with ``POINT:UNITS`` set, gaps as residual -1 and zero coordinates, and the
 first frame from the recording's time stamps. float32 keeps 24 significant bits: a
@@ -47,6 +62,11 @@ MAX_FRAMES = 0xFFFF
 _BLOCK = 512
 _PROCESSORS = {84: "Intel", 85: "DEC", 86: "MIPS"}
 _TYPES = {-1: "char", 1: "byte", 2: "int16", 4: "float"}
+#: C3D point type groups whose labels are not marker positions.
+TYPE_GROUPS = ("ANGLES", "FORCES", "MOMENTS", "POWERS", "SCALARS", "REACTIONS")
+#: A triad is an axis triad when its pairwise distances agree within this (relative),
+#: frame by frame and over the recording.
+_TRIAD_RTOL = 1e-3
 #: Parameters that ezc3d reads as numbers, element 0, when present.
 _SCALARS = {
     "POINT": ("USED", "SCALE", "RATE", "DATA_START", "FRAMES"),
@@ -432,7 +452,87 @@ def read_c3d(
     gap = (residuals[0].T < 0) | np.isnan(xyz).any(axis=-1) | (xyz == 0).all(axis=-1)
     positions_m = np.where(gap[..., None], np.nan, xyz * C3D_UNIT_M[unit])
     time_s = (first_frame + np.arange(xyz.shape[0], dtype=np.float64)) / fs
-    return MocapRecording(positions_m, names, fs, time_s=time_s, up=up, source=str(path))
+    kinds = classify_points(names, positions_m, point)
+    keep = [i for i, m in enumerate(names) if kinds[m] == "marker"]
+    notes = []
+    for kind, what in (
+        ("type_group", "listed under a C3D type group ({}: not positions)"),
+        ("axis_triad", "segment axis triads (orientations drawn as points, not markers)"),
+    ):
+        left = [m for m in names if kinds[m].startswith(kind)]
+        if left:
+            groups = sorted({kinds[m].split(":", 1)[1] for m in left if ":" in kinds[m]})
+            notes.append(
+                f"{len(left)} points left out, {what.format(', '.join(groups))}: {', '.join(left)}"
+            )
+    if not keep:
+        raise InputError(
+            f"{where(path)}: none of its {len(names)} points is a marker ({'; '.join(notes)})"
+        )
+    if len(keep) < len(names):
+        positions_m = positions_m[:, keep, :]
+        names = tuple(names[i] for i in keep)
+    return MocapRecording(
+        positions_m, names, fs, time_s=time_s, up=up, source=str(path), notes=tuple(notes)
+    )
+
+
+def classify_points(
+    names: tuple[str, ...], positions_m: np.ndarray, point_params: dict | None = None
+) -> dict[str, str]:
+    """Tell markers from the other things a C3D file stores as points.
+
+    Parameters
+    ----------
+    names:
+        The point labels.
+    positions_m:
+        ``(frames, points, 3)`` coordinates (NaN for gaps).
+    point_params:
+        ezc3d's ``POINT`` parameter group (for the type groups), or None.
+
+    Returns
+    -------
+    ``{name: kind}`` with kind ``"marker"``, ``"type_group:<GROUP>"`` (a point listed
+    under ``POINT:<GROUP>``, see :data:`TYPE_GROUPS`) or ``"axis_triad"`` (see the module
+    docstring).
+    """
+    kinds = {m: "marker" for m in names}
+    params = point_params or {}
+    groups = list(TYPE_GROUPS)
+    if "TYPE_GROUPS" in params:
+        groups += [str(g).strip().upper() for g in params["TYPE_GROUPS"]["value"]]
+    for group in dict.fromkeys(groups):
+        if group not in params:
+            continue
+        try:
+            listed = [str(v).strip() for v in np.ravel(params[group]["value"])]
+        except (KeyError, TypeError):
+            continue
+        for m in listed:
+            if m in kinds and kinds[m] == "marker":
+                kinds[m] = f"type_group:{group}"
+    index = {m: i for i, m in enumerate(names)}
+    for m in names:
+        if not m.endswith("X"):
+            continue
+        stem = m[:-1]
+        trio = [stem + a for a in "XYZ"]
+        if not all(t in index and kinds[t] == "marker" for t in trio):
+            continue
+        p = positions_m[:, [index[t] for t in trio], :]
+        d = np.stack(
+            [np.linalg.norm(p[:, a] - p[:, b], axis=-1) for a, b in ((0, 1), (1, 2), (0, 2))],
+            axis=-1,
+        )
+        d = d[np.isfinite(d).all(axis=1)]
+        if d.shape[0] < 2:
+            continue
+        ref = float(np.median(d))
+        if ref > 0 and float(np.max(np.abs(d - ref))) <= _TRIAD_RTOL * ref:
+            for t in trio:
+                kinds[t] = "axis_triad"
+    return kinds
 
 
 def write_c3d(mocap: MocapRecording, path: Path, tmp: Path, length_unit: str) -> None:
