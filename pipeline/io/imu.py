@@ -24,8 +24,8 @@ from .canonical import is_canonical_header, parse_canonical, parse_canonical_byt
 from .gaitmap import is_gaitmap_header, parse_gaitmap
 from .gaittoolbox import is_gaittoolbox_text, parse_gaittoolbox
 from .ngimu import parse_ngimu
-from .xsens import is_xsens_text, parse_xsens
 from .ximu import parse_ximu
+from .xsens import is_xsens_text, parse_xsens
 
 __all__ = ["FORMATS", "detect_format", "read_imu"]
 

@@ -212,7 +212,9 @@ def parse_xsens(path: Path, text: str) -> RawImu:
     if missing:
         hint = ""
         if missing[0].startswith("Acc") and "FreeAcc_X" in col:
-            hint = " (FreeAcc_* has gravity removed in the earth frame: it is not what an IMU reads)"
+            hint = (
+                " (FreeAcc_* has gravity removed in the earth frame: it is not what an IMU reads)"
+            )
         raise InputError(
             f"{where(path, header_no, missing[0])}: column missing{hint}; export the calibrated"
             " inertial data (Acc_X/Y/Z and Gyr_X/Y/Z) in MT Manager's export settings"
