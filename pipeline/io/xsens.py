@@ -52,7 +52,7 @@ from ._csv import numeric_block, read_table
 
 __all__ = ["parse_xsens", "is_xsens_text", "gyro_unit_by_orientation", "split_comment_header"]
 
-_RATE = re.compile(r"^//\s*Update\s*Rate\s*:\s*([-+0-9.eE]+)\s*Hz\s*$", re.IGNORECASE)
+_RATE = re.compile(r"^//\s*Update\s*Rate\s*:\s*(.*?)\s*(?:Hz)?\s*$", re.IGNORECASE)
 _COUNTER_MODULO = 1 << 16
 _TICK_MODULO = 1 << 32
 _TICK_S = 1e-4
