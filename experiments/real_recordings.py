@@ -18,7 +18,8 @@ IMU's events; the README of ../shared/data describes each):
 ``pyshoe-vicon``
     10 foot walks, Vicon ``FOOT`` per IMU row. Reference stride: between two successive
     annotated stance ends; its length is the horizontal distance of ``FOOT`` (the median
-    over the last 50 ms of each stance) between them. For matching, each reference
+    over the last 50 ms of each stance, over all of it where those are occluded) between
+    them. For matching, each reference
     stride's ends are moved to the middle of its stance (at most 0.25 s from the swing),
     the stance starting at the first 100 ms after the previous stance end in which the
     Vicon foot speed (over 20 ms) stays under 0.15 m/s. Loop:
@@ -211,6 +212,9 @@ def pyshoe_reference(data: Path, trial: str, fs: float = 200.0) -> tuple[Referen
         first_row.append(s)
         seg = foot[max(s, e - hold) : e + 1]
         seg = seg[np.isfinite(seg).all(axis=1)]
+        if not seg.shape[0]:  # occluded at the end of stance: the whole stance, still too
+            seg = foot[s : e + 1]
+            seg = seg[np.isfinite(seg).all(axis=1)]
         still.append(np.median(seg, axis=0) if seg.shape[0] else np.full(3, np.nan))
     still = np.asarray(still)
     a0, a1 = _anchors(np.asarray(first_row, np.float64), np.minimum(ends, n - 1) * 1.0, fs)
