@@ -234,7 +234,7 @@ def gaitmap_borders(data: Path, side: str) -> Reference:
         b["start"].to_numpy(np.float64),
         b["end"].to_numpy(np.float64),
         np.full(len(b), np.nan),
-        "hand-labelled stride borders (no lengths)",
+        "hand-labelled stride borders (no lengths; 7 per foot, two per 10 m bout, of the walk's strides)",
     )
 
 
@@ -803,6 +803,7 @@ def method_rows(run: Run) -> tuple[list[dict], list[dict]]:
             "method": label,
             "n_imu": int(st.i_start.size),
             "note": st.note,
+            "reference": case.ref.what if case.ref is not None else case.kind,
         }
         if st.note and st.i_start.size == 0 and st.position_m is None:
             rows.append(row)
