@@ -284,7 +284,9 @@ def finish(
     elif time_s is not None:
         pos, miss = repair.find_gaps(time_s)
         gap_basis = (
-            f"time stamps (step > 1.5 x the median step of {np.median(np.diff(time_s)) * 1e3:.4g} ms)"
+            "time stamps (a lasting shift by whole periods of the median step of"
+            f" {np.median(np.diff(time_s)) * 1e3:.4g} ms; a late stamp that the next makes up"
+            " for is jitter)"
             if time_s.size > 1
             else ""
         )

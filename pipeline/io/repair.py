@@ -7,8 +7,10 @@ Loggers write the same row twice and lose rows (the real x-io NGIMU recording in
    values equal the row before is a repeated write and is dropped. The same key with
    other values is an error: no rule can say which row is right.
 2. :func:`check_increasing`: a key that goes back is an error naming the line.
-3. :func:`find_gaps`: a step longer than :data:`~pipeline.io.timing.GAP_FACTOR` times the
-   median step (time), or a counter step above one, means lost samples.
+3. :func:`find_gaps`: a counter step above one means lost samples; from time stamps, a
+   lasting shift of the stamps by whole sample periods does
+   (:func:`~pipeline.io.timing.find_lost_samples`): a late stamp followed by an early
+   one, or stamps that bunch, are jitter, and nothing is inserted for them.
 4. :func:`fill_gaps`: the lost samples are put back on the uniform grid by linear
    interpolation between their neighbours, with row index ``-1``, so that the sample
    index keeps counting sample periods (the integration and the rate fit need that).
@@ -24,7 +26,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..errors import InputError, where
-from .timing import index_steps
+from .timing import find_lost_samples
 
 __all__ = ["drop_exact_duplicates", "check_increasing", "find_gaps", "fill_gaps", "Filled"]
 
@@ -119,9 +121,11 @@ def find_gaps(key: np.ndarray, *, unit_step: float | None = None) -> tuple[np.nd
     key:
         ``(n,)`` strictly increasing time stamps (s) or sample counter.
     unit_step:
-        The step of one sample period. ``None`` (time stamps): the median step, and a
-        step longer than ``GAP_FACTOR`` median steps holds ``round(step / median) - 1``
-        lost samples. ``1`` (a counter): a step ``s > 1`` holds ``s - 1`` lost samples.
+        The step of one sample period. ``None`` (time stamps): lost samples are where the
+        stamps fall behind their row count by whole periods and stay behind
+        (:func:`~pipeline.io.timing.find_lost_samples`); a late stamp that the next one
+        makes up for is jitter. ``1`` (a counter): a step ``s > 1`` holds ``s - 1`` lost
+        samples.
 
     Returns
     -------
@@ -133,11 +137,9 @@ def find_gaps(key: np.ndarray, *, unit_step: float | None = None) -> tuple[np.nd
     key = np.asarray(key, dtype=np.float64)
     if key.shape[0] < 2:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    d = np.diff(key)
     if unit_step is None:
-        inc = index_steps(d, float(np.median(d)))
-    else:
-        inc = np.maximum(np.rint(d / unit_step), 1).astype(np.int64)
+        return find_lost_samples(key)
+    inc = np.maximum(np.rint(np.diff(key) / unit_step), 1).astype(np.int64)
     pos = np.flatnonzero(inc > 1)
     return (pos + 1).astype(np.int64), (inc[pos] - 1).astype(np.int64)
 
