@@ -30,6 +30,9 @@ DEG2RAD = 3.141592653589793 / 180.0
 
 SIDES = ("left", "right")
 
+#: IMU file formats that :func:`pipeline.io.read_imu` reads (detected when not given).
+IMU_FORMATS = ("canonical", "ngimu", "ximu", "gaitmap", "xsens", "gaittoolbox")
+
 #: Nominal sampling rate of the Haptic Bracelets of the seed study.
 BRACELET_FS_HZ = 256.0
 #: Mocap rate of the seed study (Qualisys Oqus).

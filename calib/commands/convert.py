@@ -10,16 +10,20 @@ from __future__ import annotations
 
 import argparse
 
+from pipeline.constants import IMU_FORMATS
+
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
-        "file", metavar="FILE", help="an IMU recording (canonical CSV, NGIMU, x-IMU or gaitmap CSV)"
+        "file",
+        metavar="FILE",
+        help="an IMU recording (canonical CSV, NGIMU, x-IMU, gaitmap CSV, Xsens MT text export or gaittoolbox CSV)",
     )
     parser.add_argument("--out", required=True, metavar="CSV", help="the canonical CSV to write")
     parser.add_argument(
         "--format",
         dest="fmt",
-        choices=("canonical", "ngimu", "ximu", "gaitmap"),
+        choices=IMU_FORMATS,
         help="the file's format (detected when omitted)",
     )
     parser.add_argument(

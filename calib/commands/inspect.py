@@ -10,15 +10,19 @@ from __future__ import annotations
 
 import argparse
 
+from pipeline.constants import IMU_FORMATS
+
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
-        "file", metavar="FILE", help="an IMU recording (canonical CSV, NGIMU, x-IMU or gaitmap CSV)"
+        "file",
+        metavar="FILE",
+        help="an IMU recording (canonical CSV, NGIMU, x-IMU, gaitmap CSV, Xsens MT text export or gaittoolbox CSV)",
     )
     parser.add_argument(
         "--format",
         dest="fmt",
-        choices=("canonical", "ngimu", "ximu", "gaitmap"),
+        choices=IMU_FORMATS,
         help="the file's format (detected from the header when omitted)",
     )
     parser.add_argument("--fs", type=float, metavar="HZ", help="the device's nominal sampling rate")

@@ -9,6 +9,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from pipeline.constants import IMU_FORMATS
+
 from . import _options
 
 
@@ -32,7 +34,7 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--format",
         dest="fmt",
-        choices=["canonical", "ngimu", "ximu", "gaitmap"],
+        choices=IMU_FORMATS,
         help="format of a single recording (detected when absent)",
     )
     _options.add_rate_and_threshold(p)

@@ -15,7 +15,7 @@ import io
 import os
 from pathlib import Path
 
-from ..constants import SIDES
+from ..constants import IMU_FORMATS, SIDES
 from ..errors import InputError
 from ..types import LegRecording
 from ._common import finish
@@ -29,7 +29,7 @@ from .xsens import is_xsens_text, parse_xsens
 
 __all__ = ["FORMATS", "detect_format", "read_imu"]
 
-FORMATS = ("canonical", "ngimu", "ximu", "gaitmap", "xsens", "gaittoolbox")
+FORMATS = IMU_FORMATS
 
 
 def _first_rows(text: str, n: int = 2) -> list[tuple[str, ...]]:
