@@ -39,6 +39,16 @@ import pandas as pd
 from pipeline._atomic import atomic_path, write_text_atomic
 from pipeline.errors import GaitcalError, InputError
 
+from .cohort_results import (  # noqa: F401  (re-exported)
+    SUMMARY_COLUMNS,
+    SUMMARY_VALUES,
+    _read_json,
+    _result_path,
+    _safe,
+    _write_record,
+    summary_frame,
+)
+
 __all__ = [
     "CohortSpec",
     "fit_subject",
@@ -49,30 +59,6 @@ __all__ = [
 ]
 
 SCHEMA = "gaitcal.cohort/1"
-
-#: Fitted values in the summary, per leg: (column, parameter kind).
-SUMMARY_VALUES = (
-    ("stationary_threshold_m_s2", "threshold"),
-    ("fs_effective_hz", "fs"),
-    ("scale", "scale"),
-)
-
-SUMMARY_COLUMNS = (
-    ["subject", "side", "device", "group", "paretic_side", "status"]
-    + [c for name, _ in SUMMARY_VALUES for c in (name, f"{name}_se")]
-    + [
-        "threshold_edge",
-        "n_strides",
-        "eps_mean_mm_before",
-        "eps_sd_mm_before",
-        "eps_mean_mm_after",
-        "eps_sd_mm_after",
-        "cost_before",
-        "cost_after",
-        "converged",
-        "fit_s",
-    ]
-)
 
 
 @dataclass(frozen=True)
@@ -249,30 +235,6 @@ def _split_manifest(manifest: Path, out: Path) -> tuple[list[str], dict[str, Pat
             sub.to_csv(tmp, index=False)
         paths[s] = p
     return subjects, paths, rows
-
-
-def _safe(name: str) -> str:
-    return "".join(c if c.isalnum() or c in "-_." else "_" for c in name)
-
-
-def _result_path(out: Path, subject: str) -> Path:
-    return out / "subjects" / f"{_safe(subject)}.json"
-
-
-def _write_record(out: Path, record: dict) -> None:
-    write_text_atomic(_result_path(out, record["subject"]), json.dumps(record, indent=1) + "\n")
-
-
-def _read_json(path: Path, what: str) -> dict:
-    """A JSON object this module wrote into ``--out``, or a clear refusal."""
-    fix = "choose another --out or pass --force to refit"
-    try:
-        obj = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputError(f"'{path}': not readable as {what} ({exc}); {fix}") from None
-    if not isinstance(obj, dict):
-        raise InputError(f"'{path}': not readable as {what} (not a JSON object); {fix}")
-    return obj
 
 
 def _check_settings(out: Path, manifest: Path, spec: CohortSpec, force: bool) -> None:
@@ -454,59 +416,3 @@ def _run_dask(
     finally:
         for obj in own:
             obj.close()
-
-
-def _param_for(params: list[dict], kind: str, subject: str, side: str, device: str):
-    for p in params:
-        if p["kind"] != kind:
-            continue
-        if kind == "threshold" and p["owner"] == subject and p["side"] in (side, "both"):
-            return p
-        if kind != "threshold" and p["owner"] == device:
-            return p
-    return None
-
-
-def summary_frame(out: Path, subjects: list[str], rows: pd.DataFrame) -> pd.DataFrame:
-    """``summary.csv``: one row per subject and leg from the results in ``out``."""
-    table = []
-    for s in subjects:
-        path = _result_path(out, s)
-        rec = _read_json(path, f"subject {s}'s result") if path.is_file() else None
-        sub = rows[rows["subject"].str.strip() == s]
-        for side in ("left", "right"):
-            leg = sub[sub["side"].str.strip() == side]
-            if leg.empty:
-                continue
-            first = leg.iloc[0]
-            device = first.get("device", "")
-            row = {
-                "subject": s,
-                "side": side,
-                "device": device,
-                "group": first.get("group", ""),
-                "paretic_side": first.get("paretic_side", ""),
-                "status": "not run" if rec is None else rec["status"],
-            }
-            ok = rec is not None and rec["status"] == "ok"
-            for name, kind in SUMMARY_VALUES:
-                p = _param_for(rec["params"], kind, s, side, device) if ok else None
-                row[name] = p["value"] if p else np.nan
-                row[f"{name}_se"] = p["se"] if p and p["se"] is not None else np.nan
-            judged = [
-                e
-                for e in ((rec.get("edges") or []) if ok else [])
-                if e["owner"] == s and e["side"] in (side, "both")
-            ]
-            row["threshold_edge"] = (judged[0]["steep_side"] or "none") if judged else "not judged"
-            row["n_strides"] = rec["n_strides"].get(side, 0) if ok else 0
-            for when in ("before", "after"):
-                e = rec[when].get(side, {}) if ok else {}
-                row[f"eps_mean_mm_{when}"] = e.get("eps_mean_mm", np.nan)
-                row[f"eps_sd_mm_{when}"] = e.get("eps_sd_mm", np.nan)
-            for k in ("cost_before", "cost_after", "fit_s"):
-                row[k] = rec[k] if ok else np.nan
-            row["converged"] = rec["converged"] if ok else False
-            table.append(row)
-    frame = pd.DataFrame(table, columns=SUMMARY_COLUMNS)
-    return frame
