@@ -30,6 +30,11 @@ DEG2RAD = 3.141592653589793 / 180.0
 
 SIDES = ("left", "right")
 
+#: Where an IMU is worn (the manifest's ``mount`` column); the bracelets are on the shanks.
+#: The algorithm defaults each mount gets are in :mod:`pipeline.mounts`.
+MOUNTS = ("shank", "foot")
+DEFAULT_MOUNT = "shank"
+
 #: Nominal sampling rate of the Haptic Bracelets of the seed study.
 BRACELET_FS_HZ = 256.0
 #: Mocap rate of the seed study (Qualisys Oqus).

@@ -3,6 +3,10 @@
 Sampling rate used for a leg, first that applies (DESIGN.md): the calibration file's
 ``fs_effective_hz`` for the leg's device; an explicit ``--fs``; the rate estimated from
 the recording's own time stamps; the nominal rate. Every output says which was used.
+
+Settings used for a leg: its mount's defaults (:mod:`pipeline.mounts`) with the options
+given explicitly, or one :class:`~pipeline.params.LegParams` for every leg; then the
+calibration file's values and settings. The tables say the mount and stance update.
 """
 
 from __future__ import annotations
@@ -15,6 +19,7 @@ import pandas as pd
 
 from .calibration import Calibration
 from .errors import InputError
+from .mounts import MountSettings, leg_settings
 from .params import LegParams
 from .process import LegResult, process_leg
 from .types import LegRecording, Study, Trial
@@ -35,6 +40,7 @@ STRIDE_COLUMNS = [
     "subject",
     "trial",
     "side",
+    "mount",
     "stride",
     "i_start",
     "i_end",
@@ -52,6 +58,7 @@ TRIAL_COLUMNS = [
     "subject",
     "trial",
     "side",
+    "mount",
     "device",
     "n_strides",
     "n_flagged",
@@ -64,6 +71,7 @@ TRIAL_COLUMNS = [
     "fs_used_hz",
     "fs_source",
     "stationary_threshold_m_s2",
+    "zupt",
     "scale",
     "cadence_steps_min",
     "left_right_ratio",
@@ -116,21 +124,26 @@ def process_trial(
     *,
     calibration: Calibration | None = None,
     fs_option: float | None = None,
-    base: LegParams = LegParams(),
+    base: LegParams | MountSettings = MountSettings(),
     allow_other_devices: bool = False,
     ic_feature: str = "jerkage",
 ) -> TrialRun:
-    """Run the pipeline on every leg of ``trial``."""
+    """Run the pipeline on every leg of ``trial``.
+
+    ``base``: the settings, per leg from its mount (:class:`~pipeline.mounts.MountSettings`,
+    default: each mount's defaults), or one :class:`~pipeline.params.LegParams` for every
+    leg; a ``calibration`` replaces them with its fitted values and settings.
+    """
     legs = {}
     for rec in trial.legs:
         notes: list[str] = []
-        params = base
+        params = leg_settings(base, rec.mount)
         if calibration is not None:
             params, notes = calibration.leg_params(
                 subject=trial.subject,
                 side=rec.side,
                 device=rec.device,
-                base=base,
+                base=params,
                 allow_other_devices=allow_other_devices,
             )
         fs, source = resolve_rate(rec, params, fs_option)
@@ -183,6 +196,7 @@ def strides_table(runs: Iterable[TrialRun]) -> pd.DataFrame:
                         "subject": run.trial.subject,
                         "trial": run.trial.trial,
                         "side": side,
+                        "mount": leg.recording.mount,
                         "stride": np.arange(s.n),
                         "i_start": rows[s.i_start],
                         "i_end": rows[s.i_end],
@@ -220,6 +234,7 @@ def trials_table(runs: Iterable[TrialRun]) -> pd.DataFrame:
                 "subject": run.trial.subject,
                 "trial": run.trial.trial,
                 "side": side,
+                "mount": leg.recording.mount,
                 "device": leg.recording.device,
                 "n_strides": int(s.n),
                 "n_flagged": int((~ok).sum()),
@@ -234,6 +249,7 @@ def trials_table(runs: Iterable[TrialRun]) -> pd.DataFrame:
                 "fs_used_hz": leg.fs_hz,
                 "fs_source": leg.fs_source,
                 "stationary_threshold_m_s2": leg.params.stationary_threshold_m_s2,
+                "zupt": leg.params.zupt,
                 "scale": leg.params.scale,
                 "_durations": s.duration_s[ok],
             }

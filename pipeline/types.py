@@ -14,7 +14,7 @@ from types import MappingProxyType
 
 import numpy as np
 
-from .constants import SIDES
+from .constants import DEFAULT_MOUNT, MOUNTS, SIDES
 from .errors import InputError
 
 __all__ = ["LegRecording", "MocapRecording", "MocapLink", "Trial", "Study", "ReadReport"]
@@ -84,6 +84,9 @@ class LegRecording:
         samples a reader inserted to fill a gap. ``None`` means ``arange(n)``.
     subject, trial, device:
         Metadata; ``device`` is the IMU's id (device parameters belong to it).
+    mount:
+        Where the IMU is worn, ``"shank"`` (default: the bracelets) or ``"foot"``; the
+        algorithm defaults follow from it (:mod:`pipeline.mounts`).
     source:
         The file it was read from ("" when built in memory).
     report:
@@ -101,6 +104,7 @@ class LegRecording:
     device: str = ""
     source: str = ""
     report: ReadReport | None = None
+    mount: str = DEFAULT_MOUNT
 
     def __post_init__(self) -> None:
         src = self.source or "recording"
@@ -120,6 +124,8 @@ class LegRecording:
                 )
         if self.side not in SIDES:
             raise InputError(f"{src}: side must be 'left' or 'right', got {self.side!r}")
+        if self.mount not in MOUNTS:
+            raise InputError(f"{src}: mount must be one of {', '.join(MOUNTS)}, got {self.mount!r}")
         if self.fs_nominal_hz is not None and not (
             np.isfinite(self.fs_nominal_hz) and self.fs_nominal_hz > 0
         ):

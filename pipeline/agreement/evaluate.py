@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import pandas as pd
 
 from ..errors import InputError
+from ..mounts import MountSettings
 from ..params import LegParams
 from ..study import TrialRun, process_trial
 from ..types import Study, Trial
@@ -65,7 +66,7 @@ def evaluate_study(
     study: Study | Iterable[Trial],
     *,
     calibration=None,
-    base: LegParams | None = None,
+    base: LegParams | MountSettings | None = None,
     fs_option: float | None = None,
     allow_other_devices: bool = False,
     ic_feature: str = "jerkage",
@@ -84,7 +85,8 @@ def evaluate_study(
     study:
         The study (trials without mocap are skipped, with a note).
     calibration, base, fs_option, allow_other_devices, ic_feature:
-        As :func:`pipeline.study.process_trial` (``base`` defaults to ``LegParams()``).
+        As :func:`pipeline.study.process_trial` (``base`` defaults to each leg's mount
+        defaults, :class:`~pipeline.mounts.MountSettings`).
     length:
         ``"horizontal"`` (default, as DESIGN.md) or ``"3d"``.
     offset, clock, max_gap_s, tolerance_s, check_offset:
@@ -111,7 +113,7 @@ def evaluate_study(
             t,
             calibration=calibration,
             fs_option=fs_option,
-            base=LegParams() if base is None else base,
+            base=MountSettings() if base is None else base,
             allow_other_devices=allow_other_devices,
             ic_feature=ic_feature,
         )

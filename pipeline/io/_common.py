@@ -16,7 +16,7 @@ from typing import NamedTuple
 import numpy as np
 from scipy.ndimage import uniform_filter1d
 
-from ..constants import DEG2RAD, STANDARD_GRAVITY_M_S2
+from ..constants import DEFAULT_MOUNT, DEG2RAD, STANDARD_GRAVITY_M_S2
 from ..errors import InputError
 from ..types import LegRecording, ReadReport
 from . import repair
@@ -228,6 +228,7 @@ def finish(
     device: str,
     acc_unit: str | None,
     gyr_unit: str | None,
+    mount: str = DEFAULT_MOUNT,
 ) -> LegRecording:
     """Settle units, repair, convert to SI and build the recording."""
     src = raw.path
@@ -339,4 +340,5 @@ def finish(
         device=device,
         source=str(src),
         report=report,
+        mount=mount,
     )

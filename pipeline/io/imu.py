@@ -14,7 +14,7 @@ import io
 import os
 from pathlib import Path
 
-from ..constants import SIDES
+from ..constants import DEFAULT_MOUNT, MOUNTS, SIDES
 from ..errors import InputError
 from ..types import LegRecording
 from ._common import finish
@@ -97,6 +97,7 @@ def read_imu(
     acc_unit: str | None = None,
     gyr_unit: str | None = None,
     sensor: str | None = None,
+    mount: str = DEFAULT_MOUNT,
 ) -> LegRecording:
     """Read one IMU recording.
 
@@ -122,6 +123,9 @@ def read_imu(
         (gaitmap) or override those it states (with a note in the report).
     sensor:
         The sensor to read from a gaitmap file that holds several.
+    mount:
+        Where it was worn: ``shank`` (default) or ``foot`` (``--mount``); the algorithm
+        defaults follow from it (:mod:`pipeline.mounts`).
 
     Returns
     -------
@@ -140,6 +144,8 @@ def read_imu(
         raise InputError(f"side (--side) must be 'left' or 'right', got {side!r}")
     if fmt is not None and fmt not in FORMATS:
         raise InputError(f"format (--format) must be one of {', '.join(FORMATS)}, got {fmt!r}")
+    if mount not in MOUNTS:
+        raise InputError(f"mount (--mount) must be one of {', '.join(MOUNTS)}, got {mount!r}")
     if fs_nominal_hz is not None:
         try:
             fs_nominal_hz = float(fs_nominal_hz)
@@ -183,4 +189,5 @@ def read_imu(
         device=device,
         acc_unit=acc_unit,
         gyr_unit=gyr_unit,
+        mount=mount,
     )

@@ -1,13 +1,16 @@
 """The study manifest of DESIGN.md: one row per leg per trial.
 
 Required columns: ``subject, trial, side (left|right), imu_path, fs_nominal_hz``.
-Optional: ``imu_format, device, group, paretic_side, mocap_path, mocap_fs_hz,
+Optional: ``imu_format, device, mount, group, paretic_side, mocap_path, mocap_fs_hz,
 mocap_markers, mocap_offset_s, mocap_up, walkway_length_m, loop`` (``mocap_markers`` is
 split as a shell would: a marker name that holds spaces, like QTM's ``New 0000``, is
 quoted, ``'New 0000' 'New 0002'``), and ``synchronised``
 (``true|false``, default true: whether the two legs of a trial share one clock, as the
 two sensors of one logger do; false for legs recorded apart, like ``gaitmap-ms``; not in
-DESIGN.md, added for :attr:`~pipeline.types.Trial.synchronised`). Paths are relative to
+DESIGN.md, added for :attr:`~pipeline.types.Trial.synchronised`). ``mount``
+(``shank|foot``, default ``shank``: the bracelets) is where the leg's IMU is worn; each
+command takes its algorithm defaults from it (:mod:`pipeline.mounts`), so two legs of one
+trial may differ. Paths are relative to
 the manifest's folder (absolute paths work too). Any other column is refused, so that a
 misspelt column name cannot be ignored silently.
 
@@ -31,7 +34,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .._atomic import atomic_path, check_writable
-from ..constants import SIDES
+from ..constants import DEFAULT_MOUNT, MOUNTS, SIDES
 from ..errors import InputError, where
 from ..types import LegRecording, MocapLink, MocapRecording, Study, Trial
 from ._csv import read_text
@@ -43,6 +46,7 @@ REQUIRED_COLUMNS = ("subject", "trial", "side", "imu_path", "fs_nominal_hz")
 OPTIONAL_COLUMNS = (
     "imu_format",
     "device",
+    "mount",
     "group",
     "paretic_side",
     "mocap_path",
@@ -70,6 +74,7 @@ class _Row:
     fs_nominal_hz: float
     imu_format: str | None
     device: str
+    mount: str
     group: str
     paretic_side: str
     mocap_path: Path | None
@@ -180,6 +185,12 @@ def _parse_rows(manifest: Path) -> list[_Row]:
             raise InputError(
                 f"{where(manifest, line, 'imu_format')}: unknown format {fmt!r}; use one of {', '.join(FORMATS)} or leave it empty"
             )
+        mount = get("mount", "").lower() or DEFAULT_MOUNT
+        if mount not in MOUNTS:
+            raise InputError(
+                f"{where(manifest, line, 'mount')}: unknown mount {v['mount']!r}; use"
+                f" {' or '.join(MOUNTS)} (empty for {DEFAULT_MOUNT})"
+            )
         paretic = get("paretic_side", "").lower()
         if paretic not in ("", "left", "right", "none"):
             raise InputError(
@@ -250,6 +261,7 @@ def _parse_rows(manifest: Path) -> list[_Row]:
                 fs_nominal_hz=fs,
                 imu_format=fmt,
                 device=get("device", ""),
+                mount=mount,
                 group=get("group", ""),
                 paretic_side=paretic,
                 mocap_path=mocap_path,
@@ -279,6 +291,7 @@ def _placeholder(row: _Row) -> LegRecording:
         trial=row.trial,
         device=row.device,
         source=str(row.imu_path),
+        mount=row.mount,
     )
 
 
@@ -322,7 +335,7 @@ def read_manifest(path: str | os.PathLike, *, load: bool = True) -> Study:
     Raises
     ------
     InputError
-        A missing or unknown column, an unknown side, a missing file, a side listed twice
+        A missing or unknown column, an unknown side or mount, a missing file, a side listed twice
         for a trial, a non-numeric rate, trial-level values that disagree between the
         rows of a trial, a ``mocap_fs_hz`` that disagrees with the mocap file's own rate,
         and any error of the recordings themselves (prefixed with the manifest line).
@@ -374,6 +387,7 @@ def read_manifest(path: str | os.PathLike, *, load: bool = True) -> Study:
                         subject=row.subject,
                         trial=row.trial,
                         device=row.device,
+                        mount=row.mount,
                     )
                 except InputError as exc:
                     raise InputError(f"{where(manifest, row.line, 'imu_path')}: {exc}") from None

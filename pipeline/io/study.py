@@ -11,6 +11,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from ..constants import DEFAULT_MOUNT
 from ..errors import InputError
 from ..types import Study, Trial
 from .imu import read_imu
@@ -54,6 +55,7 @@ def read_study(
     fmt: str | None = None,
     device: str | None = None,
     loop: bool = False,
+    mount: str | None = None,
 ) -> Study:
     """Read a manifest, or make a one-leg, one-trial study of a single recording.
 
@@ -75,6 +77,10 @@ def read_study(
         ``device`` column, so giving one with a manifest is refused.
     loop:
         Whether a single recording is a closed loop (the walk ends where it started).
+    mount:
+        Where a single recording's IMU was worn (``--mount``: ``shank`` or ``foot``);
+        ``None`` is ``shank``. A manifest names each leg's mount in its ``mount``
+        column, so giving one with a manifest is refused.
 
     Returns
     -------
@@ -85,7 +91,7 @@ def read_study(
     Raises
     ------
     InputError
-        A missing file, ``device`` with a manifest, and every error of
+        A missing file, ``device`` or ``mount`` with a manifest, and every error of
         :func:`~pipeline.io.read_manifest` and :func:`~pipeline.io.read_imu`.
     """
     p = study_path(path)
@@ -95,7 +101,19 @@ def read_study(
                 f"'{p}': --device names the device of a single recording; a manifest "
                 "names each leg's device in its device column"
             )
+        if mount:
+            raise InputError(
+                f"'{p}': --mount names the mount of a single recording; a manifest "
+                "names each leg's mount in its mount column"
+            )
         return read_manifest(p)
-    rec = read_imu(p, fmt=fmt, side=side, fs_nominal_hz=fs_nominal_hz, device=device or p.stem)
+    rec = read_imu(
+        p,
+        fmt=fmt,
+        side=side,
+        fs_nominal_hz=fs_nominal_hz,
+        device=device or p.stem,
+        mount=mount or DEFAULT_MOUNT,
+    )
     trial = Trial(subject=rec.subject, trial=rec.trial or "1", loop=loop, **{rec.side: rec})
     return Study((trial,))

@@ -344,6 +344,7 @@ def write_sim_study(
                     "fs_nominal_hz": leg.fs_nominal_hz,
                     "imu_format": "canonical",
                     "device": leg.device,
+                    "mount": leg.mount,
                     "group": trial.group,
                     "paretic_side": trial.paretic_side,
                     "mocap_path": mocap_rel,

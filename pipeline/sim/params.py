@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, fields, replace
 
-from pipeline.constants import BRACELET_FS_HZ, MOCAP_FS_HZ, STANDARD_GRAVITY_M_S2
+from pipeline.constants import BRACELET_FS_HZ, MOCAP_FS_HZ, MOUNTS, STANDARD_GRAVITY_M_S2
 
 __all__ = [
     "GaitParams",
@@ -23,7 +23,6 @@ __all__ = [
     "GROUPS",
 ]
 
-MOUNTS = ("shank", "foot")
 FLOORS = ("hard", "soft")
 GROUPS = ("healthy", "hemiparetic")
 

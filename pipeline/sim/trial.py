@@ -178,7 +178,7 @@ class SimTrial:
 
 
 def _leg_recording(
-    out: DeviceOutput, side: str, subject: str, trial: str, device: DeviceParams
+    out: DeviceOutput, side: str, subject: str, trial: str, device: DeviceParams, mount: str
 ) -> LegRecording:
     first = np.concatenate([[True], np.diff(out.sample_index) != 0])
     rows = np.flatnonzero(first)
@@ -207,6 +207,7 @@ def _leg_recording(
         trial=trial,
         device=device.device_id,
         report=report,
+        mount=mount,
     )
 
 
@@ -253,7 +254,7 @@ def simulate_trial(
         st = evaluate_leg(models[side], t)
         out = apply_device(st.specific_force_m_s2, st.angular_rate_rad_s, dev, r)
         raw[side] = out
-        legs[side] = _leg_recording(out, side, subject.subject, config.trial, dev)
+        legs[side] = _leg_recording(out, side, subject.subject, config.trial, dev, config.mount)
         t_last = max(t_last, t[-1])
     mocap, tracks = record_mocap(models, t_last, config, rng_mocap, noise=config.noise)
     mfs = config.mocap_fs_hz
