@@ -37,6 +37,7 @@ import numpy as np
 import pandas as pd
 
 from pipeline._atomic import atomic_path, write_text_atomic
+from pipeline.constants import DEFAULT_MOUNT
 from pipeline.errors import GaitcalError, InputError
 
 __all__ = [
@@ -58,7 +59,7 @@ SUMMARY_VALUES = (
 )
 
 SUMMARY_COLUMNS = (
-    ["subject", "side", "device", "group", "paretic_side", "status"]
+    ["subject", "side", "device", "mount", "zupt", "group", "paretic_side", "status"]
     + [c for name, _ in SUMMARY_VALUES for c in (name, f"{name}_se")]
     + [
         "threshold_edge",
@@ -77,12 +78,27 @@ SUMMARY_COLUMNS = (
 
 @dataclass(frozen=True)
 class CohortSpec:
-    """What every subject's fit uses (JSON-able: it travels to the workers)."""
+    """What every subject's fit uses (JSON-able: it travels to the workers).
+
+    ``defaults`` and ``zupt`` are those of :class:`pipeline.mounts.MountSettings`: each
+    leg's stance update from its mount (``"mount"``) or the seed's (``"seed"``), unless
+    ``zupt`` names one for every leg.
+    """
 
     objectives: dict[str, float] = field(default_factory=lambda: {"mocap": 1.0})
     shared_threshold: bool = False
-    zupt: str = "pivot"
+    zupt: str | None = None
     length: str = "horizontal"
+    defaults: str = "mount"
+
+    def __post_init__(self) -> None:
+        self.settings()  # refuse an unknown stance update or defaults here, not on a worker
+
+    def settings(self):
+        """The :class:`~pipeline.mounts.MountSettings` of every subject's fit."""
+        from pipeline.mounts import MountSettings
+
+        return MountSettings(defaults=self.defaults, zupt=self.zupt)
 
     def to_json(self) -> dict:
         return asdict(self)
@@ -126,7 +142,6 @@ def _eps(evaluation) -> dict[str, dict[str, float]]:
 def fit_subject(trials, spec: CohortSpec) -> dict:
     """Calibrate one subject; return its JSON-able result (raises on bad data)."""
     from pipeline.agreement.evaluate import evaluate_study
-    from pipeline.params import LegParams
 
     from ._jax import enable_x64
     from .calibrate import CalibrationSpec, calibrate, to_calibration
@@ -134,9 +149,11 @@ def fit_subject(trials, spec: CohortSpec) -> dict:
     enable_x64()
 
     trials = tuple(trials)
-    base = LegParams(zupt=spec.zupt)
     cspec = CalibrationSpec(
-        dict(spec.objectives), shared_threshold=spec.shared_threshold, length=spec.length, base=base
+        dict(spec.objectives),
+        shared_threshold=spec.shared_threshold,
+        length=spec.length,
+        base=spec.settings(),
     )
     has_mocap = any(t.mocap is not None for t in trials)
     t0 = time.perf_counter()
@@ -148,6 +165,7 @@ def fit_subject(trials, spec: CohortSpec) -> dict:
         "wearers": sorted({t.subject for t in trials}),
     }
     calibration = to_calibration(cal, data)
+    base = cal.spec.base  # the settings the legs were fitted with (each leg's mount)
     before = after = {}
     if has_mocap:
         before = _eps(evaluate_study(trials, base=base, length=spec.length))
@@ -480,15 +498,18 @@ def summary_frame(out: Path, subjects: list[str], rows: pd.DataFrame) -> pd.Data
                 continue
             first = leg.iloc[0]
             device = first.get("device", "")
+            ok = rec is not None and rec["status"] == "ok"
+            settings = rec["calibration"]["provenance"].get("settings", {}) if ok else {}
             row = {
                 "subject": s,
                 "side": side,
                 "device": device,
+                "mount": first.get("mount", "").strip().lower() or DEFAULT_MOUNT,
+                "zupt": settings.get("zupt", np.nan),  # NaN as the other values of a failed fit
                 "group": first.get("group", ""),
                 "paretic_side": first.get("paretic_side", ""),
                 "status": "not run" if rec is None else rec["status"],
             }
-            ok = rec is not None and rec["status"] == "ok"
             for name, kind in SUMMARY_VALUES:
                 p = _param_for(rec["params"], kind, s, side, device) if ok else None
                 row[name] = p["value"] if p else np.nan

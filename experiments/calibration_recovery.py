@@ -31,7 +31,9 @@ def main(argv=None) -> None:
         help="default: pivot for shank, plain for foot",
     )
     args = ap.parse_args(argv)
-    zupt = args.zupt or ("pivot" if args.mount == "shank" else "plain")
+    from pipeline.mounts import mount_params
+
+    zupt = args.zupt or mount_params(args.mount).zupt
 
     from calib.calibrate import CalibrationSpec, calibrate, to_calibration
     from calib.report import print_fit

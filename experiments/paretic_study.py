@@ -82,7 +82,9 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=2, help="Dask workers (0: this process)")
     ap.add_argument("--out", default="out/paretic_study")
     args = ap.parse_args(argv)
-    zupt = "pivot" if args.mount == "shank" else "plain"
+    from pipeline.mounts import mount_params
+
+    zupt = mount_params(args.mount).zupt  # the mount's default stance update
 
     import matplotlib
 

@@ -48,15 +48,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--zupt",
         choices=["pivot", "plain"],
-        default="pivot",
         help="stance update: 'plain' is the seed's zero-velocity update, which "
         "under-reads the simulated shank by about 25 %% (it pivots in "
-        "stance); 'pivot' (default) is gaitcal's pivot-aware update",
+        "stance); 'pivot' is gaitcal's pivot-aware update (default: the shank's, "
+        "pipeline.mounts)",
     )
     ap.add_argument("--force", action="store_true")
     args = ap.parse_args(argv)
 
     from calib.cli import main as gaitcal
+    from pipeline.mounts import mount_params
     from pipeline.sim import read_truth
 
     with tempfile.TemporaryDirectory(prefix="gaitcal-table1-") as tmp:
@@ -87,8 +88,7 @@ def main(argv: list[str] | None = None) -> int:
                 str(eval_dir),
                 "--figures",
                 "first" if args.figures else "none",
-                "--zupt",
-                args.zupt,
+                *(["--zupt", args.zupt] if args.zupt else []),
                 *force,
             ]
         )
@@ -96,7 +96,8 @@ def main(argv: list[str] | None = None) -> int:
             return rc
         ours = pd.read_csv(eval_dir / "agreement.csv")
         truth = read_truth(study_dir / "truth.json")
-        print(f"\n(stance update: {args.zupt})")
+        zupt = args.zupt or mount_params("shank").zupt
+        print(f"\n(stance update: {zupt})")
         print_comparison(ours, truth)
     return 0
 

@@ -62,7 +62,7 @@ def main(argv=None) -> None:
     args = ap.parse_args(argv)
 
     from calib.calibrate import CalibrationSpec, calibrate, to_calibration
-    from pipeline.params import LegParams
+    from pipeline.mounts import mount_params
     from pipeline.sim import simulate_study
     from pipeline.types import Study
 
@@ -71,7 +71,7 @@ def main(argv=None) -> None:
     names = sorted({t.trial for t in sim.study.trials})
     fit_names = names[: len(names) // 2]
     fit = Study(tuple(t for t in sim.study.trials if t.trial in fit_names))
-    base = LegParams(zupt="pivot" if args.mount == "shank" else "plain")
+    base = mount_params(args.mount)  # the mount's defaults (pipeline.mounts)
     cal = calibrate(fit, CalibrationSpec({"mocap": 1.0}, base=base))
     calibration = to_calibration(cal, {"experiment": "threshold_edges"})
     print(

@@ -82,6 +82,7 @@ def test_bad_subject_is_recorded_and_the_others_finish(in_process, study):
     assert (summary.loc[summary["subject"] == BAD, "status"] != "ok").all()
     ok = summary[summary["status"] == "ok"]
     assert ok[["stationary_threshold_m_s2", "fs_effective_hz", "scale"]].notna().all().all()
+    assert (summary["mount"] == "shank").all() and (ok["zupt"] == "pivot").all()
     assert (ok["n_strides"] > 0).all()
     for _, row in summary.iterrows():  # the edge of a leg's threshold, as its record has it
         judged = [

@@ -11,6 +11,7 @@ import numpy as np
 from pipeline._version import __version__
 from pipeline.calibration import SETTING_KEYS, Calibration, FittedValue
 
+from .params import settings_for
 from .spec import Calibrated
 
 __all__ = ["to_calibration"]
@@ -78,9 +79,12 @@ def to_calibration(cal: Calibrated, data_description: dict) -> Calibration:
             "parity_max_mm": cal.parity_max_mm,
         },
         "notes": list(cal.notes),
+        "mounts": sorted({leg.recording.mount for leg in cal.legs}),
         "settings": {
             k: (list(v) if isinstance(v, tuple) else v)
-            for k, v in cal.spec.base.__dict__.items()
+            for k, v in settings_for(
+                cal.spec, (leg.recording.mount for leg in cal.legs)
+            ).__dict__.items()
             if k in SETTING_KEYS
         },
     }

@@ -4,9 +4,14 @@ radii relative to an anchor wearer), and each leg's map into them."""
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+from dataclasses import replace
+
 import numpy as np
 
+from pipeline.constants import DEFAULT_MOUNT
 from pipeline.errors import InputError
+from pipeline.mounts import describe_legs, leg_settings
 from pipeline.params import LegParams
 from pipeline.study import resolve_rate
 from pipeline.types import Trial
@@ -14,7 +19,47 @@ from pipeline.types import Trial
 from ..fit import Param
 from .spec import CalibrationSpec, LegInput
 
-__all__ = ["leg_inputs", "make_params", "radius_params", "leg_params"]
+__all__ = [
+    "leg_inputs",
+    "make_params",
+    "radius_params",
+    "leg_params",
+    "settings_for",
+    "resolve_settings",
+]
+
+
+def settings_for(spec: CalibrationSpec, mounts: Iterable[str]) -> LegParams:
+    """The one set of runtime settings that legs worn on ``mounts`` are fitted with:
+    ``spec.base`` at each leg's mount (:func:`pipeline.mounts.leg_settings`).
+
+    Raises
+    ------
+    InputError
+        Where the mounts give different settings: the twin fits a batch of legs that
+        share their settings, and a calibration file records one set.
+    """
+    by_mount = {m: leg_settings(spec.base, m) for m in dict.fromkeys(mounts)}
+    if not by_mount:
+        return leg_settings(spec.base, DEFAULT_MOUNT)
+    settings = set(by_mount.values())
+    if len(settings) > 1:
+        names = " and ".join(by_mount)
+        raise InputError(
+            f"the study has {names} legs, which run with different settings ("
+            + "; ".join(describe_legs(by_mount.items()))
+            + "); one calibration fits legs of one set of settings: calibrate the "
+            f"{names} legs apart, or give --defaults seed (or --zupt, where only the "
+            "stance update differs) so that every leg runs the same"
+        )
+    return settings.pop()
+
+
+def resolve_settings(spec: CalibrationSpec, trials: Iterable[Trial]) -> CalibrationSpec:
+    """``spec`` with ``base`` the settings every leg of ``trials`` runs with
+    (:func:`settings_for` of their mounts)."""
+    mounts = (rec.mount for t in trials for rec in t.legs)
+    return replace(spec, base=settings_for(spec, mounts))
 
 
 def leg_inputs(trials: tuple[Trial, ...]) -> list[LegInput]:
@@ -35,10 +80,10 @@ def leg_inputs(trials: tuple[Trial, ...]) -> list[LegInput]:
     return out
 
 
-def leg_params(spec: CalibrationSpec, theta) -> LegParams:
-    """The runtime's settings for one leg at its values ``theta`` (threshold m/s^2, rate
-    Hz, scale, and the pivot radius m where it is fitted)."""
-    p = spec.base.replace(
+def leg_params(spec: CalibrationSpec, theta, mount: str = DEFAULT_MOUNT) -> LegParams:
+    """The runtime's settings for one leg worn on ``mount`` at its values ``theta``
+    (threshold m/s^2, rate Hz, scale, and the pivot radius m where it is fitted)."""
+    p = leg_settings(spec.base, mount).replace(
         stationary_threshold_m_s2=float(theta[0]),
         fs_effective_hz=float(theta[1]),
         scale=float(theta[2]),
@@ -61,6 +106,7 @@ def make_params(
     fit_scale = bool(obj & {"mocap", "endpoint", "distance"})
     absolute_scale = bool(obj & {"mocap", "distance"})
     notes = []
+    base = settings_for(spec, (leg.recording.mount for leg in legs))
     devices: dict[str, tuple[str, float]] = {}
     for leg in legs:
         d = leg.recording.device
@@ -120,7 +166,7 @@ def make_params(
                     "threshold",
                     key[1],
                     key[2],
-                    spec.base.stationary_threshold_m_s2,
+                    base.stationary_threshold_m_s2,
                     free=fit_thr,
                     reason=None if fit_thr else _not_determined(obj, "kept at the start"),
                 )
@@ -188,17 +234,18 @@ def radius_params(
     with the mocap objective and the pivot-aware update only; a note is appended to
     ``notes`` where no device was shared.
     """
-    if not (spec.fit_pivot_radius and spec.base.zupt == "pivot" and "mocap" in obj):
+    base = settings_for(spec, (leg.recording.mount for leg in legs))
+    if not (spec.fit_pivot_radius and base.zupt == "pivot" and "mocap" in obj):
         return {}
     anchors = _group_anchors(legs)
     if all(anchor == subject for subject, anchor in anchors.items()):
         notes.append(
             "pivot radius not fitted: no device was worn by two wearers, so a wearer's "
             f"radius cannot be told from its devices' scales (kept at "
-            f"{spec.base.pivot_radius_m:g} m)"
+            f"{base.pivot_radius_m:g} m)"
         )
         return {}
-    r0 = spec.base.pivot_radius_m
+    r0 = base.pivot_radius_m
     out = {}
     for subject, anchor in anchors.items():
         out[subject] = Param(

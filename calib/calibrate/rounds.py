@@ -23,6 +23,7 @@ from ..fit import (
     solve,
     with_init,
 )
+from .params import resolve_settings
 from .spec import Calibrated, CalibrationSpec
 from .structure import (
     Setup,
@@ -45,6 +46,7 @@ def calibrate(study: Study | tuple[Trial, ...], spec: CalibrationSpec) -> Calibr
     """Fit the study; see :mod:`calib.calibrate`."""
     enable_x64()
     trials = study.trials if isinstance(study, Study) else tuple(study)
+    spec = resolve_settings(spec, trials)  # the one set of settings the legs run with
     setup = initial_problem(trials, spec)
     if spec.temperatures is not None:
         return _fit_rounds(setup, spec, spec.temperatures)

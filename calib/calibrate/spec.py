@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pipeline.errors import InputError
+from pipeline.mounts import MountSettings
 from pipeline.params import LegParams
 from pipeline.types import LegRecording, Trial
 
@@ -58,7 +59,12 @@ class CalibrationSpec:
     length:
         ``"horizontal"`` or ``"3d"`` stride lengths.
     base:
-        The runtime's settings the fitted values replace.
+        The runtime's settings the fitted values replace: per leg from its mount
+        (:class:`~pipeline.mounts.MountSettings`, default: each mount's defaults), or one
+        :class:`~pipeline.params.LegParams` for every leg. The twin fits legs that share
+        one set of settings, so a study whose mounts give different ones is refused
+        (:func:`calib.calibrate.params.settings_for`); :func:`calib.calibrate.calibrate`
+        returns the spec with ``base`` the settings the legs ran with.
     max_rounds:
         Rebuilds of the twin's structure at most.
     temperatures:
@@ -72,7 +78,7 @@ class CalibrationSpec:
     shared_threshold: bool = False
     anchor: str | None = None
     length: str = "horizontal"
-    base: LegParams = field(default_factory=LegParams)
+    base: LegParams | MountSettings = field(default_factory=MountSettings)
     max_rounds: int = 3
     temperatures: tuple[float, ...] | None = None
     fit_pivot_radius: bool = True

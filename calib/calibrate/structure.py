@@ -22,7 +22,7 @@ from pipeline.types import Trial
 from .._jax import enable_x64, jnp
 from ..batch import Batch, LegKey, batch_outputs, build_batch, round_up
 from ..fit import FitProblem, Param
-from .params import leg_inputs, leg_params, make_params
+from .params import leg_inputs, leg_params, make_params, resolve_settings
 from .spec import CalibrationSpec, LegInput
 from .targets import FitTargets, objective_targets
 
@@ -63,7 +63,9 @@ def runtime_pass(
     InputError
         Where the runtime refuses a leg at these values (no stance, too short).
     """
-    params = tuple(leg_params(spec, values[index[i]]) for i in range(len(legs)))
+    params = tuple(
+        leg_params(spec, values[index[i]], leg.recording.mount) for i, leg in enumerate(legs)
+    )
     results = tuple(
         process_leg(leg.recording.acc_m_s2, leg.recording.gyr_rad_s, p.fs_effective_hz, p)
         for leg, p in zip(legs, params, strict=True)
@@ -160,6 +162,7 @@ def initial_problem(
         Where the study has no legs, too few strides, or nothing for an objective.
     """
     enable_x64()
+    spec = resolve_settings(spec, trials)
     legs = leg_inputs(trials)
     if not legs:
         raise FitError("the study has no leg recordings to fit")

@@ -27,8 +27,8 @@ def configure(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="keep the pivot-aware update's radius (how high the bracelets sit above the "
         "ankles) at its setting for every wearer; by default, with --objective mocap and "
-        "--zupt pivot, it is fitted per wearer relative to the first wearer of the devices "
-        "they share",
+        "the pivot-aware update (shank legs' default), it is fitted per wearer relative to "
+        "the first wearer of the devices they share",
     )
     p.add_argument(
         "--anchor",
@@ -49,11 +49,13 @@ def configure(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--fs", type=float, help="nominal rate of a single recording, in Hz")
     p.add_argument("--device", help="device id of a single recording (default: its file stem)")
+    _options.add_mount(p)
     p.add_argument(
         "--loop",
         action="store_true",
         help="a single recording is a closed loop (for --objective loop)",
     )
+    _options.add_defaults(p)
     _options.add_zupt(p)
     _options.add_edge(p)
     p.add_argument("--force", action="store_true", help="overwrite an existing --out")
@@ -66,7 +68,12 @@ def load_study(args):
     from pipeline.types import Study
 
     study = read_study(
-        args.study, side=args.side, fs_nominal_hz=args.fs, device=args.device, loop=args.loop
+        args.study,
+        side=args.side,
+        fs_nominal_hz=args.fs,
+        device=args.device,
+        loop=args.loop,
+        mount=args.mount,
     )
     if args.trials:
         keep = {t.strip() for t in args.trials.split(",") if t.strip()}
@@ -84,6 +91,7 @@ def run(args) -> int:
 
     enable_x64()  # before the twin's modules make any array
     from calib.calibrate import CalibrationSpec, calibrate, parse_objectives, to_calibration
+    from calib.calibrate.params import resolve_settings
     from calib.report import agreement_before_after, print_fit
     from pipeline._atomic import check_writable
     from pipeline.calibration import write_calibration
@@ -91,17 +99,19 @@ def run(args) -> int:
     objectives = parse_objectives(args.objective)
     out = check_writable(args.out, args.force)
     study = load_study(args)
-    from pipeline.params import LegParams
-
     spec = CalibrationSpec(
         objectives,
         shared_threshold=args.shared_threshold,
         fit_pivot_radius=not args.fixed_pivot_radius,
         anchor=args.anchor,
         length=args.length,
-        base=LegParams(zupt=args.zupt, filter_edge=args.edge),
+        base=_options.settings(args),
     )
+    spec = resolve_settings(spec, study.trials)  # each leg's mount; refused where they differ
     print(f"fitting {len(study.trials)} trials with {', '.join(objectives)} ...", file=sys.stderr)
+    _options.print_settings(
+        ((leg.mount, spec.base) for t in study.trials for leg in t.legs), file=sys.stderr
+    )
     cal = calibrate(study, spec)
     data = {
         "study": str(args.study),
@@ -112,7 +122,7 @@ def run(args) -> int:
     calibration = to_calibration(cal, data)
     print_fit(cal)
     if "mocap" in objectives and any(t.mocap is not None for t in study.trials):
-        agreement_before_after(study, calibration, args.length)
+        agreement_before_after(study, calibration, args.length, base=cal.spec.base)
     write_calibration(calibration, out, force=args.force)
     print(f"wrote {out}")
     return 0

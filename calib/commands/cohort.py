@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from . import _options
+
 
 def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("study", metavar="STUDY", help="manifest CSV")
@@ -38,13 +40,8 @@ def configure(p: argparse.ArgumentParser) -> None:
         metavar="ADDRESS",
         help="address of a running Dask scheduler, e.g. tcp://host:8786",
     )
-    p.add_argument(
-        "--zupt",
-        choices=["plain", "pivot"],
-        default="pivot",
-        help="stance velocity: zero, or pivoting about the ankle (default pivot, "
-        "for shank mounting)",
-    )
+    _options.add_defaults(p)
+    _options.add_zupt(p)
     p.add_argument("--length", choices=["horizontal", "3d"], default="horizontal")
     p.add_argument(
         "--jax-cache",
@@ -70,7 +67,11 @@ def run(args) -> int:
     if args.workers is not None and args.workers < 0:
         raise InputError(f"--workers {args.workers}: must be 0 (this process) or more")
     spec = CohortSpec(
-        objectives, shared_threshold=args.shared_threshold, zupt=args.zupt, length=args.length
+        objectives,
+        shared_threshold=args.shared_threshold,
+        zupt=args.zupt,
+        length=args.length,
+        defaults=args.defaults,
     )
     table = run_cohort(
         args.study,
@@ -82,6 +83,7 @@ def run(args) -> int:
         progress=not args.quiet,
         jax_cache=args.jax_cache,
     )
+    _print_settings(args.study, spec)
     subjects = table.groupby("subject")["status"].first()
     ok = int((subjects == "ok").sum())
     print(
@@ -92,3 +94,14 @@ def run(args) -> int:
         if status != "ok":
             print(f"  {s}: {status}")
     return 0
+
+
+def _print_settings(manifest: str, spec) -> None:
+    """The settings per mount of the study's legs (the fits start at their threshold)."""
+    from pipeline.io import read_manifest
+
+    study = read_manifest(manifest, load=False)
+    settings = spec.settings()
+    _options.print_settings(
+        (leg.mount, settings.params(leg.mount)) for t in study.trials for leg in t.legs
+    )

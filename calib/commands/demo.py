@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import argparse
 
+from . import _options
+
 
 def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument(
@@ -16,9 +18,10 @@ def configure(p: argparse.ArgumentParser) -> None:
         "--mount",
         choices=["shank", "foot"],
         default="shank",
-        help="sensor mounting of the simulated pair (default shank, as the seed; "
-        "processed with the pivot-aware stance update)",
+        help="sensor mounting of the simulated pair (default shank, as the seed); it is "
+        "processed with that mount's defaults (see --defaults)",
     )
+    _options.add_defaults(p)
     p.add_argument(
         "--trials", type=int, default=4, help="trials per subject: half fit, half test (default 4)"
     )
@@ -66,12 +69,14 @@ def run(args) -> int:
 
     from pipeline.agreement.evaluate import evaluate_study
     from pipeline.io import read_study
-    from pipeline.params import LegParams
+    from pipeline.mounts import describe_legs
     from pipeline.types import Study
 
-    base = LegParams(zupt="pivot" if args.mount == "shank" else "plain")
-
+    base = _options.settings(args)  # each leg's mount (the manifest's mount column)
     study = read_study(manifest)
+    legs = [(leg.mount, base.params(leg.mount)) for t in study.trials for leg in t.legs]
+    for line in describe_legs(legs):
+        print(f"   {line}")
     names = sorted({t.trial for t in study.trials})
     fit_names, test_names = names[: len(names) // 2], names[len(names) // 2 :]
     fit = Study(tuple(t for t in study.trials if t.trial in fit_names), study.manifest)
@@ -92,9 +97,11 @@ def run(args) -> int:
         f"2. the runtime without calibration, against mocap on the test trials "
         f"({', '.join(test_names)})"
     )
+    p0 = base.params(args.mount)
     table(
         evaluate_study(test, base=base),
-        f"uncalibrated (0.05 g threshold, nominal 256 Hz, {base.zupt} stance update)",
+        f"uncalibrated (nominal 256 Hz, {p0.zupt} stance update, "
+        f"{p0.stationary_threshold_m_s2:.2f} m/s^2 threshold)",
     )
 
     from calib.calibrate import CalibrationSpec, calibrate, to_calibration
@@ -116,7 +123,7 @@ def run(args) -> int:
         write_calibration(calibration, path, force=True)
         print(f"   wrote {path}")
         table(
-            evaluate_study(test, calibration=calibration),
+            evaluate_study(test, calibration=calibration, base=base),
             f"test trials after the {objective} calibration",
         )
     _say(f"done in {time.perf_counter() - t0:.0f} s; everything is under {out}/")

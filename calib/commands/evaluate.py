@@ -57,6 +57,7 @@ def configure(p: argparse.ArgumentParser) -> None:
         help="figures per subject: of its first trial (default), all, none",
     )
     _options.add_rate_and_threshold(p)
+    _options.add_defaults(p)
     _options.add_zupt(p)
     _options.add_contacts(p)
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
@@ -72,7 +73,6 @@ def run(args) -> int:
     from pipeline.calibration import read_calibration
     from pipeline.errors import InputError
     from pipeline.io import is_manifest, read_study, study_path
-    from pipeline.params import LegParams
 
     path = study_path(args.input)
     if not is_manifest(path):
@@ -82,9 +82,7 @@ def run(args) -> int:
         )
     if args.max_gap < 0:
         raise InputError(f"--max-gap must be >= 0 s, got {args.max_gap}")
-    base = LegParams(zupt=args.zupt)
-    if args.threshold is not None:
-        base = base.replace(stationary_threshold_m_s2=args.threshold)
+    base = _options.settings(args)
     cal = read_calibration(args.calibration) if args.calibration else None
     out = Path(args.out)
     for name in ("agreement.csv", "strides.csv", "contacts.csv", "agreement.md"):
@@ -107,6 +105,9 @@ def run(args) -> int:
     write_evaluation(ev, out, force=args.force, figures=args.figures)
     for subject, trial, side, note in ev.notes:
         print(f"note: {subject}/{trial}{' ' + side if side else ''}: {note}", file=sys.stderr)
+    _options.print_settings(
+        (leg.recording.mount, leg.params) for run in ev.runs for leg in run.legs.values()
+    )
     # the console table: the agreement columns up to the ICC, without the percentage MAE
     cols = [c for c in AGREEMENT_COLUMNS[: AGREEMENT_COLUMNS.index("icc") + 1] if c != "mae_pct"]
     with pd.option_context("display.width", 160, "display.max_rows", 100):

@@ -35,8 +35,10 @@ def configure(p: argparse.ArgumentParser) -> None:
         choices=["canonical", "ngimu", "ximu", "gaitmap"],
         help="format of a single recording (detected when absent)",
     )
+    _options.add_mount(p)
     _options.add_rate_and_threshold(p)
-    p.add_argument("--ahrs", choices=["mahony", "vqf"], default="mahony")
+    _options.add_defaults(p)
+    _options.add_ahrs(p)
     _options.add_zupt(p)
     _options.add_edge(p)
     _options.add_contacts(p)
@@ -48,23 +50,28 @@ def run(args) -> int:
     from pipeline.calibration import read_calibration
     from pipeline.errors import InputError
     from pipeline.io import read_study
-    from pipeline.params import LegParams
     from pipeline.study import process_study, strides_table, trials_table
 
     from ..cli import first_missing
 
-    if args.ahrs == "vqf" and first_missing(("vqf",)):
-        raise InputError(
-            "--ahrs vqf needs the vqf package, which is not installed: pip install vqf"
-            " (it comes with the dev extra: pip install 'gaitcal[dev]')"
-        )
+    def need_vqf() -> None:
+        if first_missing(("vqf",)):
+            raise InputError(
+                "--ahrs vqf needs the vqf package, which is not installed: pip install vqf"
+                " (it comes with the dev extra: pip install 'gaitcal[dev]')"
+            )
+
+    if args.ahrs == "vqf":
+        need_vqf()
     out = check_writable(args.out, args.force)
     summary = check_writable(args.summary, args.force) if args.summary else None
-    base = LegParams(ahrs=args.ahrs, zupt=args.zupt, filter_edge=args.edge)
-    if args.threshold is not None:
-        base = base.replace(stationary_threshold_m_s2=args.threshold)
+    base = _options.settings(args)
     cal = read_calibration(args.calibration) if args.calibration else None
-    study = read_study(args.input, side=args.side, fmt=args.fmt, device=args.device)
+    study = read_study(
+        args.input, side=args.side, fmt=args.fmt, device=args.device, mount=args.mount
+    )
+    if any(base.params(leg.mount).ahrs == "vqf" for t in study.trials for leg in t.legs):
+        need_vqf()  # a mount whose default AHRS is VQF
     runs = list(
         process_study(
             study,
@@ -91,6 +98,9 @@ def run(args) -> int:
                     f"warning: {run_.trial.subject}/{run_.trial.trial} {side}: {note}",
                     file=sys.stderr,
                 )
+    _options.print_settings(
+        (leg.recording.mount, leg.params) for run_ in runs for leg in run_.legs.values()
+    )
     _print_summary(trials, out, summary)
     return 0
 
@@ -100,6 +110,7 @@ def _print_summary(trials, out, summary) -> None:
         "subject",
         "trial",
         "side",
+        "mount",
         "n_strides",
         "n_flagged",
         "mean_stride_length_m",
