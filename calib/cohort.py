@@ -63,12 +63,27 @@ SCHEMA = "gaitcal.cohort/1"
 
 @dataclass(frozen=True)
 class CohortSpec:
-    """What every subject's fit uses (JSON-able: it travels to the workers)."""
+    """What every subject's fit uses (JSON-able: it travels to the workers).
+
+    ``defaults`` and ``zupt`` are those of :class:`pipeline.mounts.MountSettings`: each
+    leg's stance update from its mount (``"mount"``) or the seed's (``"seed"``), unless
+    ``zupt`` names one for every leg.
+    """
 
     objectives: dict[str, float] = field(default_factory=lambda: {"mocap": 1.0})
     shared_threshold: bool = False
-    zupt: str = "pivot"
+    zupt: str | None = None
     length: str = "horizontal"
+    defaults: str = "mount"
+
+    def __post_init__(self) -> None:
+        self.settings()  # refuse an unknown stance update or defaults here, not on a worker
+
+    def settings(self):
+        """The :class:`~pipeline.mounts.MountSettings` of every subject's fit."""
+        from pipeline.mounts import MountSettings
+
+        return MountSettings(defaults=self.defaults, zupt=self.zupt)
 
     def to_json(self) -> dict:
         return asdict(self)
@@ -112,7 +127,6 @@ def _eps(evaluation) -> dict[str, dict[str, float]]:
 def fit_subject(trials, spec: CohortSpec) -> dict:
     """Calibrate one subject; return its JSON-able result (raises on bad data)."""
     from pipeline.agreement.evaluate import evaluate_study
-    from pipeline.params import LegParams
 
     from ._jax import enable_x64
     from .calibrate import CalibrationSpec, calibrate, to_calibration
@@ -120,9 +134,11 @@ def fit_subject(trials, spec: CohortSpec) -> dict:
     enable_x64()
 
     trials = tuple(trials)
-    base = LegParams(zupt=spec.zupt)
     cspec = CalibrationSpec(
-        dict(spec.objectives), shared_threshold=spec.shared_threshold, length=spec.length, base=base
+        dict(spec.objectives),
+        shared_threshold=spec.shared_threshold,
+        length=spec.length,
+        base=spec.settings(),
     )
     has_mocap = any(t.mocap is not None for t in trials)
     t0 = time.perf_counter()
@@ -134,6 +150,7 @@ def fit_subject(trials, spec: CohortSpec) -> dict:
         "wearers": sorted({t.subject for t in trials}),
     }
     calibration = to_calibration(cal, data)
+    base = cal.spec.base  # the settings the legs were fitted with (each leg's mount)
     before = after = {}
     if has_mocap:
         before = _eps(evaluate_study(trials, base=base, length=spec.length))

@@ -10,6 +10,7 @@ import numpy as np
 import pandas as pd
 
 from pipeline._atomic import write_text_atomic
+from pipeline.constants import DEFAULT_MOUNT
 from pipeline.errors import InputError
 
 __all__ = ["SUMMARY_VALUES", "SUMMARY_COLUMNS", "summary_frame"]
@@ -22,7 +23,7 @@ SUMMARY_VALUES = (
 )
 
 SUMMARY_COLUMNS = (
-    ["subject", "side", "device", "group", "paretic_side", "status"]
+    ["subject", "side", "device", "mount", "zupt", "group", "paretic_side", "status"]
     + [c for name, _ in SUMMARY_VALUES for c in (name, f"{name}_se")]
     + [
         "threshold_edge",
@@ -87,15 +88,18 @@ def summary_frame(out: Path, subjects: list[str], rows: pd.DataFrame) -> pd.Data
                 continue
             first = leg.iloc[0]
             device = first.get("device", "")
+            ok = rec is not None and rec["status"] == "ok"
+            settings = rec["calibration"]["provenance"].get("settings", {}) if ok else {}
             row = {
                 "subject": s,
                 "side": side,
                 "device": device,
+                "mount": first.get("mount", "").strip().lower() or DEFAULT_MOUNT,
+                "zupt": settings.get("zupt", np.nan),  # NaN as the other values of a failed fit
                 "group": first.get("group", ""),
                 "paretic_side": first.get("paretic_side", ""),
                 "status": "not run" if rec is None else rec["status"],
             }
-            ok = rec is not None and rec["status"] == "ok"
             for name, kind in SUMMARY_VALUES:
                 p = _param_for(rec["params"], kind, s, side, device) if ok else None
                 row[name] = p["value"] if p else np.nan

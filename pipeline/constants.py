@@ -33,6 +33,11 @@ SIDES = ("left", "right")
 #: IMU file formats that :func:`pipeline.io.read_imu` reads (detected when not given).
 IMU_FORMATS = ("canonical", "ngimu", "ximu", "gaitmap", "xsens", "gaittoolbox")
 
+#: Where an IMU is worn (the manifest's ``mount`` column); the bracelets are on the shanks.
+#: The algorithm defaults each mount gets are in :mod:`pipeline.mounts`.
+MOUNTS = ("shank", "foot")
+DEFAULT_MOUNT = "shank"
+
 #: Nominal sampling rate of the Haptic Bracelets of the seed study.
 BRACELET_FS_HZ = 256.0
 #: Mocap rate of the seed study (Qualisys Oqus).

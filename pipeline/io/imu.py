@@ -15,7 +15,7 @@ import io
 import os
 from pathlib import Path
 
-from ..constants import IMU_FORMATS, SIDES
+from ..constants import DEFAULT_MOUNT, IMU_FORMATS, MOUNTS, SIDES
 from ..errors import InputError
 from ..types import LegRecording
 from ._common import finish
@@ -105,6 +105,7 @@ def read_imu(
     acc_unit: str | None = None,
     gyr_unit: str | None = None,
     sensor: str | None = None,
+    mount: str = DEFAULT_MOUNT,
 ) -> LegRecording:
     """Read one IMU recording.
 
@@ -130,6 +131,9 @@ def read_imu(
         (gaitmap) or override those it states (with a note in the report).
     sensor:
         The sensor to read from a gaitmap file that holds several.
+    mount:
+        Where it was worn: ``shank`` (default) or ``foot`` (``--mount``); the algorithm
+        defaults follow from it (:mod:`pipeline.mounts`).
 
     Returns
     -------
@@ -148,6 +152,8 @@ def read_imu(
         raise InputError(f"side (--side) must be 'left' or 'right', got {side!r}")
     if fmt is not None and fmt not in FORMATS:
         raise InputError(f"format (--format) must be one of {', '.join(FORMATS)}, got {fmt!r}")
+    if mount not in MOUNTS:
+        raise InputError(f"mount (--mount) must be one of {', '.join(MOUNTS)}, got {mount!r}")
     if fs_nominal_hz is not None:
         try:
             fs_nominal_hz = float(fs_nominal_hz)
@@ -195,4 +201,5 @@ def read_imu(
         device=device,
         acc_unit=acc_unit,
         gyr_unit=gyr_unit,
+        mount=mount,
     )
