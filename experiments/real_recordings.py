@@ -80,6 +80,7 @@ if str(ROOT) not in sys.path:
 
 from pipeline.constants import STANDARD_GRAVITY_M_S2  # noqa: E402
 from pipeline.io import read_imu, read_mocap  # noqa: E402
+from pipeline.mounts import mount_params  # noqa: E402
 from pipeline.orientation import initial_rest  # noqa: E402
 from pipeline.params import LegParams  # noqa: E402
 from pipeline.stance import runs  # noqa: E402
@@ -110,11 +111,9 @@ XIMU_WINDOWS = {
 
 
 def default_params(mount: str) -> LegParams:
-    """The settings a new user gets today for ``mount`` (``gaitcal process`` with no
-    options: ``--ahrs mahony --zupt plain``, the seed's 0.05 g threshold). One place to
-    change when the runtime's defaults per mount change."""
-    del mount  # the runtime has no per-mount defaults yet: the same for shank and foot
-    return LegParams()
+    """The settings a new user gets for ``mount``: ``gaitcal process`` with no options,
+    the runtime's per-mount defaults (:func:`pipeline.mounts.mount_params`)."""
+    return mount_params(mount)
 
 
 def variant_params(mount: str) -> dict[str, LegParams]:
