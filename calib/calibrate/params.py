@@ -237,6 +237,12 @@ def radius_params(
     base = settings_for(spec, (leg.recording.mount for leg in legs))
     if not (spec.fit_pivot_radius and base.zupt == "pivot" and "mocap" in obj):
         return {}
+    if base.pivot_radius_m is None:
+        notes.append(
+            "pivot radius not fitted: it is estimated per leg from each recording"
+            " (pivot_radius_m None, the shank default); set a number to fit it"
+        )
+        return {}
     anchors = _group_anchors(legs)
     if all(anchor == subject for subject, anchor in anchors.items()):
         notes.append(
