@@ -74,6 +74,10 @@ PIVOT_RADIUS_RANGE_M = (0.03, 0.5)
 PIVOT_MIN_RATE_RAD_S = 0.3
 #: At least this many such samples are needed.
 PIVOT_MIN_SAMPLES = 20
+#: The radius fit is refitted this many times on the fraction ``PIVOT_TRIM_KEEP`` of the
+#: samples it explains best.
+PIVOT_TRIM_PASSES = 3
+PIVOT_TRIM_KEEP = 0.8
 
 
 def _rest_up(acc_m_s2: np.ndarray, init_rest: tuple[int, int]) -> np.ndarray:
@@ -115,8 +119,9 @@ def estimate_pivot_vector(
     gravity is ``alpha x r + omega x (omega x r)``: with gravity taken out by the AHRS
     orientation ``q`` (``a_earth_m_s2`` rotated back into the sensor frame), ``omega``
     the bias-corrected rate and ``alpha`` its derivative (both Savitzky-Golay, ~70 ms,
-    quadratic), ``r`` is one least-squares solution over the stance samples turning
-    faster than :data:`PIVOT_MIN_RATE_RAD_S`. Returns ``(r, samples used)``; ``r`` is
+    quadratic), ``r`` is the least-squares solution over the stance samples turning
+    faster than :data:`PIVOT_MIN_RATE_RAD_S`, trimmed (refitted on the best-explained
+    80 %, three times; four 3-unknown least squares per bout). Returns ``(r, samples used)``; ``r`` is
     ``None`` where fewer than :data:`PIVOT_MIN_SAMPLES` samples qualify.
     """
     from scipy.signal import savgol_filter
@@ -131,8 +136,15 @@ def estimate_pivot_vector(
     alpha = savgol_filter(gyr_rad_s, win, 2, deriv=1, axis=0)[rows] * fs_hz
     lin = rotate(conjugate(q[rows]), a_earth_m_s2[rows])
     cw = _cross(w[rows])
-    a = (_cross(alpha) + cw @ cw).reshape(-1, 3)
-    r, *_ = np.linalg.lstsq(a, lin.reshape(-1), rcond=None)
+    a = _cross(alpha) + cw @ cw
+    # trimmed least squares: the runtime's stance includes samples near heel strike and
+    # push-off that do not turn about the ankle (impacts, heel and toe rockers); each
+    # pass refits on the samples explained best by the previous one
+    sel = np.arange(rows.size)
+    for _ in range(PIVOT_TRIM_PASSES + 1):
+        r, *_ = np.linalg.lstsq(a[sel].reshape(-1, 3), lin[sel].reshape(-1), rcond=None)
+        res = np.linalg.norm(np.einsum("nij,j->ni", a, r) - lin, axis=1)
+        sel = np.flatnonzero(res <= np.quantile(res, PIVOT_TRIM_KEEP))
     return r, int(rows.size)
 
 
