@@ -78,6 +78,10 @@ PIVOT_MIN_SAMPLES = 20
 #: samples it explains best.
 PIVOT_TRIM_PASSES = 3
 PIVOT_TRIM_KEEP = 0.8
+#: Directions of ``r`` the turning hardly excites (singular values under this fraction of
+#: the largest: in near-planar walking, the axis the shank turns about) are left at 0,
+#: the minimum-norm solution; the velocity ``omega x r`` barely depends on them.
+PIVOT_RCOND = 0.1
 
 
 def _rest_up(acc_m_s2: np.ndarray, init_rest: tuple[int, int]) -> np.ndarray:
@@ -120,7 +124,8 @@ def estimate_pivot_vector(
     orientation ``q`` (``a_earth_m_s2`` rotated back into the sensor frame), ``omega``
     the bias-corrected rate and ``alpha`` its derivative (both Savitzky-Golay, ~70 ms,
     quadratic), ``r`` is the least-squares solution over the stance samples turning
-    faster than :data:`PIVOT_MIN_RATE_RAD_S`, trimmed (refitted on the best-explained
+    faster than :data:`PIVOT_MIN_RATE_RAD_S` (minimum norm along the directions the
+    turning does not excite, :data:`PIVOT_RCOND`), trimmed (refitted on the best-explained
     80 %, three times; four 3-unknown least squares per bout). Returns ``(r, samples used)``; ``r`` is
     ``None`` where fewer than :data:`PIVOT_MIN_SAMPLES` samples qualify.
     """
@@ -142,7 +147,9 @@ def estimate_pivot_vector(
     # pass refits on the samples explained best by the previous one
     sel = np.arange(rows.size)
     for _ in range(PIVOT_TRIM_PASSES + 1):
-        r, *_ = np.linalg.lstsq(a[sel].reshape(-1, 3), lin[sel].reshape(-1), rcond=None)
+        r, *_ = np.linalg.lstsq(
+            a[sel].reshape(-1, 3), lin[sel].reshape(-1), rcond=PIVOT_RCOND
+        )
         res = np.linalg.norm(np.einsum("nij,j->ni", a, r) - lin, axis=1)
         sel = np.flatnonzero(res <= np.quantile(res, PIVOT_TRIM_KEEP))
     return r, int(rows.size)

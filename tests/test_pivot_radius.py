@@ -62,3 +62,26 @@ def test_shank_default_is_estimated_and_numbers_stay():
     assert "estimated" in describe_params(mount_params("shank"))
     assert LegParams().pivot_radius_m == 0.28
     assert mount_params("shank", defaults="seed").pivot_radius_m == 0.28
+
+
+def test_twin_takes_the_runtimes_estimated_vector():
+    """With the radius estimated, the twin is built with the runtime's own vector and
+    equals the runtime in the hard limit (as tests/test_parity.py at a fixed radius)."""
+    pytest.importorskip("jax")
+    from calib._jax import jnp
+    from calib.layout import build_leg
+    from calib.process import LegValues, settings_from
+    from calib.process import process_leg as twin_process_leg
+    from pipeline.process import process_leg
+    from pipeline.sim import simulate_study
+
+    rec = simulate_study("paper", seed=0, mount="shank", n_trials=1).study.trials[0].leg("left")
+    p = LegParams(zupt="pivot", pivot_radius_m=None)
+    res = process_leg(rec.acc_m_s2, rec.gyr_rad_s, 256.0, p)
+    assert len(res.pivot_r_m) == 1 and 0.03 < np.linalg.norm(res.pivot_r_m[0]) < 0.5
+    data = build_leg(rec.acc_m_s2, rec.gyr_rad_s, 256.0, p, result=res)
+    np.testing.assert_array_equal(data.pivot_r_m, res.pivot_r_m[0])
+    v = LegValues(jnp.asarray(p.stationary_threshold_m_s2), jnp.asarray(256.0), jnp.asarray(1.0))
+    leg = twin_process_leg(data, v, 1e-9, settings_from(p))
+    n = rec.acc_m_s2.shape[0]
+    assert np.abs(np.asarray(leg.position_m)[:n] - res.position_m).max() < 1e-8
