@@ -43,7 +43,10 @@ def test_mount_defaults_shank_pivot_foot_plain_the_rest_legparams():
     assert shank.zupt == "pivot" and foot.zupt == "plain"
     for p in (shank, foot):
         assert p.stationary_threshold_m_s2 == d.stationary_threshold_m_s2
-        assert p.ahrs == d.ahrs and p.pivot_radius_m == d.pivot_radius_m
+        assert p.ahrs == d.ahrs
+    # the shank's radius is estimated per bout from the recording (issue 15: the sensors
+    # sit 0.10-0.30 m above the ankle); the foot keeps LegParams' number
+    assert shank.pivot_radius_m is None and foot.pivot_radius_m == d.pivot_radius_m
     assert MOUNT_DEFAULTS["shank"]["zupt"] == "pivot"
 
 
