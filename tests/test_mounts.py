@@ -108,7 +108,8 @@ def test_describe_legs_one_line_per_mount():
     legs = [("foot", mount_params("foot")), ("shank", mount_params("shank"))]
     legs.append(("shank", mount_params("shank").replace(stationary_threshold_m_s2=0.6)))
     assert describe_legs(legs) == [
-        "shank legs: pivot ZUPT (radius 0.28 m), threshold 0.490-0.600 m/s^2, mahony AHRS",
+        "shank legs: pivot ZUPT (radius estimated per bout), threshold 0.490-0.600 m/s^2,"
+        " mahony AHRS",
         "foot legs: plain ZUPT, threshold 0.490 m/s^2, mahony AHRS",
     ]
 
