@@ -126,8 +126,8 @@ def estimate_pivot_vector(
     quadratic), ``r`` is the least-squares solution over the stance samples turning
     faster than :data:`PIVOT_MIN_RATE_RAD_S` (minimum norm along the directions the
     turning does not excite, :data:`PIVOT_RCOND`), trimmed (refitted on the best-explained
-    80 %, three times; four 3-unknown least squares per bout). Returns ``(r, samples used)``; ``r`` is
-    ``None`` where fewer than :data:`PIVOT_MIN_SAMPLES` samples qualify.
+    80 %, three times; four 3x3 normal-equation solves per bout). Returns
+    ``(r, samples used)``; ``r`` is ``None`` where fewer than :data:`PIVOT_MIN_SAMPLES` samples qualify.
     """
     from scipy.signal import savgol_filter
 
@@ -135,23 +135,29 @@ def estimate_pivot_vector(
     if gyr_rad_s.shape[0] < win:
         return None, 0
     w = savgol_filter(gyr_rad_s, win, 2, axis=0)
-    rows = np.flatnonzero(stance & (np.linalg.norm(w, axis=1) > PIVOT_MIN_RATE_RAD_S))
+    rows = np.flatnonzero(stance & (np.einsum("ni,ni->n", w, w) > PIVOT_MIN_RATE_RAD_S**2))
     if rows.size < PIVOT_MIN_SAMPLES:
         return None, int(rows.size)
+    w = w[rows]
     alpha = savgol_filter(gyr_rad_s, win, 2, deriv=1, axis=0)[rows] * fs_hz
     lin = rotate(conjugate(q[rows]), a_earth_m_s2[rows])
-    cw = _cross(w[rows])
+    cw = _cross(w)
     a = _cross(alpha) + cw @ cw
     # trimmed least squares: the runtime's stance includes samples near heel strike and
     # push-off that do not turn about the ankle (impacts, heel and toe rockers); each
-    # pass refits on the samples explained best by the previous one
-    sel = np.arange(rows.size)
+    # pass refits on the samples explained best by the previous one. Normal equations,
+    # per-sample blocks summed; eigen-directions under PIVOT_RCOND (in singular values)
+    # of the largest are left at 0 (the minimum-norm solution).
+    ata = np.einsum("nji,njk->nik", a, a)
+    atb = np.einsum("nji,nj->ni", a, lin)
+    keep = np.ones(rows.size)
     for _ in range(PIVOT_TRIM_PASSES + 1):
-        r, *_ = np.linalg.lstsq(
-            a[sel].reshape(-1, 3), lin[sel].reshape(-1), rcond=PIVOT_RCOND
-        )
-        res = np.linalg.norm(np.einsum("nij,j->ni", a, r) - lin, axis=1)
-        sel = np.flatnonzero(res <= np.quantile(res, PIVOT_TRIM_KEEP))
+        lam, vec = np.linalg.eigh(np.tensordot(keep, ata, 1))
+        proj = vec.T @ np.tensordot(keep, atb, 1)
+        ok = lam > (PIVOT_RCOND**2) * lam[-1]
+        r = vec[:, ok] @ (proj[ok] / lam[ok])
+        res = np.sum((a @ r - lin) ** 2, axis=1)
+        keep = (res <= np.quantile(res, PIVOT_TRIM_KEEP)).astype(np.float64)
     return r, int(rows.size)
 
 
