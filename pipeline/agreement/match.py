@@ -15,7 +15,9 @@ For one leg of one trial (:func:`match_leg`):
    error it is meant to measure. A calibrated rate, a rate from time stamps or an
    ``--fs`` is used as given;
 3. reference stride lengths: the reference point at the mapped instants of the IMU
-   stride's two initial contacts. The distance between them is taken in 3D and in the
+   stride's two length samples (its stride points: by default in the stances after its
+   two initial contacts, :func:`pipeline.strides.stride_points`; at the contacts with
+   ``stride_point="contact"``). The distance between them is taken in 3D and in the
    plane orthogonal to the mocap's up axis. Only strides captured in full by both
    systems count (both ends and every frame between them valid in the mocap, no
    excluded gap), and only those the runtime did not flag (``included``);
@@ -151,7 +153,9 @@ class LegMatch:
     t_start_s, t_end_s:
         The contacts on the mocap clock.
     ref_length_m, ref_length_horizontal_m:
-        Reference lengths (NaN where the stride is not captured in full).
+        Reference lengths, the reference point's displacement between the stride's
+        length samples (``i_length_start``, ``i_length_end``) on the mocap clock (NaN
+        where the stride is not captured in full).
     captured:
         Captured in full by the mocap (both ends valid, no missing frame between).
     trusted:
@@ -387,7 +391,11 @@ def match_leg(
     s = run.result.strides
     t0 = cm.to_mocap(s.i_start)
     t1 = cm.to_mocap(s.i_end)
-    ref3, refh, cap = reference_strides(track, t0, t1)
+    # the reference is read where the runtime reads the stride's length (its stride
+    # points: in the stances after the contacts, or at the contacts)
+    ref3, refh, cap = reference_strides(
+        track, cm.to_mocap(s.i_length_start), cm.to_mocap(s.i_length_end)
+    )
     trusted = s.trusted
 
     ok = cap & trusted & (refh > 0.05)
