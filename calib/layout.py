@@ -111,7 +111,9 @@ def build_leg(
     slots = contact_slots(
         res.contacts,
         n_contacts,
-        points=stride_points(res.contacts, res.stance, fs_hz, params.stride_point),
+        points=stride_points(
+            res.contacts, res.stance, fs_hz, params.stride_point, search_s=params.ic_search_s
+        ),
         has_length=np.isfinite(res.strides.length_m),
     )
     return LegData(

@@ -236,16 +236,16 @@ def process_leg(
             open_end = min(open_end, s + res.open_end)
         bout_edges.append(e)
     ic_all = np.concatenate(contacts) if contacts else np.zeros(0, dtype=np.int64)
-    sat_acc = clipped(
-        acc_m_s2, fs_hz, FULL_SCALES_G, STANDARD_GRAVITY_M_S2, SATURATION_ACC_M_S2
-    )
+    sat_acc = clipped(acc_m_s2, fs_hz, FULL_SCALES_G, STANDARD_GRAVITY_M_S2, SATURATION_ACC_M_S2)
     sat_gyr = clipped(gyr_rad_s, fs_hz, FULL_SCALES_DEG_S, DEG2RAD, SATURATION_GYR_RAD_S)
     strides = extract_strides(
         position,
         ic_all,
         stance,
         fs_hz,
-        points=stride_points(ic_all, stance, fs_hz, params.stride_point),
+        points=stride_points(
+            ic_all, stance, fs_hz, params.stride_point, search_s=params.ic_search_s
+        ),
         open_end=open_end,
         inserted=inserted,
         saturated=sat_acc if sat_acc.any() else None,

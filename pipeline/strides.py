@@ -10,24 +10,28 @@ each stance (``i_length_start``, ``i_length_end``) is the middle of the zero-vel
 run that follows the contact (:func:`stride_points`). ``stride_point="contact"`` reads
 the positions at the contacts themselves (the seed's definition).
 
-Measured on the real recordings (``experiments/real_recordings.py``): on the pyshoe
-Vicon walks the Vicon foot position read at the runtime's contacts is 2.3 % shorter
-than between the still stance positions (per walk -3.3 % to +0.0 %), at the stance
-middles -0.4 +- 4.0 % (+-0.2 to 1.1 % per walk without the slow walk); on the neura
-ankles +2.1 +- 4.0 % (feet) and +1.2 +- 3.2 % (shanks) at the contacts, -0.1 +- 0.3 %
-and -0.1 +- 0.5 % at the stance middles.
+Measured (``experiments/stride_definition.py``): on the pyshoe Vicon walks the Vicon foot
+position read at the runtime's contacts is 2.3 % shorter than between the still stance
+positions the reference uses (per walk -3.3 to +0.0 %, the slow walk -11 %), at the
+stance points -0.4 % (per walk -0.2 to +0.4 %, SD 0.2 to 1.1 %; the slow walk -6 %);
+the runtime itself goes from -2.3 +- 3.2 % to -0.9 +- 2.6 % (without the slow walk). On
+the neura ankles the Vicon reads +2.1 +- 4.0 % (feet) and +1.2 +- 3.2 % (shanks) at the
+contacts, -0.1 +- 0.3 % and -0.1 +- 0.5 % at the stance points. On the simulator the
+two agree within 0.1 %: its feet and shanks move the same way after every contact.
 
 Columns
 -------
 ``duration_s``
     From contact to contact.
 ``zero_velocity_s``, ``moving_s``
-    Time within the stride that the zero-velocity detector calls still and moving. These
-    are not gait phases: on the shank the sensor is still for only a short part of the
-    stance (0.13-0.18 s of a 1.03 s stride).
-``stance_s``, ``swing_s``
-    Gait phases: from the initial contact to the toe-off (:func:`pipeline.events.toe_offs`)
-    and from the toe-off to the next initial contact; NaN where no toe-off was found.
+    Time within the stride that the zero-velocity detector calls still and moving (these
+    columns used to be named ``stance_s`` and ``swing_s``). They are not gait phases:
+    on the shank the sensor is still for only a short part of the stance (0.13-0.18 s of
+    a 1.03 s stride), on the foot for the foot-flat part of it. Gait stance and swing
+    need the toe-off, which the runtime does not detect: checked against the toe-off
+    of the neura Vicon kinematics (Zeni's method), the push-off peak of the sagittal
+    angular rate comes 25-80 ms early and its zero crossing 40-115 ms late, too far off
+    for a phase of about 0.6 s, and no data set here has a better reference.
 ``speed_m_s``
     Length over duration.
 
@@ -45,7 +49,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .params import STRIDE_POINTS
+from .params import DEFAULTS, STRIDE_POINTS
 from .stance import runs
 
 __all__ = [
@@ -74,11 +78,11 @@ FLAGS = {
     "gap": "it contains a gap in the file that a reader filled, longer than 25 ms"
     " (pipeline.study.GAP_FLAG_S)",
     "saturated": "an accelerometer sample between its two length samples reached the"
-    " sensor's range (clipping, as at a hard heel strike); kept in means: clipping a"
-    " heel strike for a few samples moves the length by -0.3 +- 0.8 % (at most 1.4 %)",
+    " sensor's range (clipping, as at a hard heel strike); kept in means (a few clipped"
+    " samples move the length by under 1 %, see KEPT_IN_MEANS)",
     "gyro_saturated": "a gyroscope sample between its two length samples reached the"
-    " sensor's range; left out of means: clipping the angular rate for a few samples"
-    " lengthens the stride by 0.4 to 3 %",
+    " sensor's range; left out of means (a few clipped samples lengthen the stride by up"
+    " to 3 %)",
     "turn": "the heading changed by more than turn_deg over the stride",
     "no_stance": "it contains a moving stretch more than 1.6 times the leg's median one:"
     " a stance was missed, the velocity was not reset and the length is metres off;"
@@ -96,13 +100,15 @@ FLAGS = {
 FLAG_VOCABULARY = tuple(FLAGS)
 
 #: Flags that describe a stride without making its length untrustworthy: such strides
-#: stay in trial means. Measured on the real recordings (every foot and shank file, the
-#: unclipped peaks of each cut at 85 % and 70 % of their maximum): an accelerometer
-#: clipped for a few samples at the heel strikes moves stride lengths by -0.3 +- 0.8 %
-#: (at most 1.4 %), so ``saturated`` stays in; a gyroscope clipped for a few samples
-#: lengthens them by 0.4 to 3 % (7 % when clipped deeper), and on the pyshoe walks,
-#: whose gyroscope clips at about 523 deg/s, clipped strides read 1 to 2 % longer than
-#: the unclipped ones of the same walk, so ``gyro_saturated`` is left out.
+#: stay in trial means. Measured on every real recording (``experiments/
+#: stride_definition.py``, each sensor's peaks cut at 85 % and 70 % of its largest
+#: magnitude): an accelerometer clipped for a few samples (1 to 5 between the length
+#: samples, at the heel strikes) moves stride lengths by -0.7 to +1.0 % per recording
+#: (-1.4 to +0.8 % when cut at 70 %), so ``saturated`` stays in; a gyroscope clipped for
+#: a few samples lengthens them by +0.1 to +3.0 % per recording, never shorter (up to
+#: +7 % when cut at 70 %), and on the pyshoe walks, whose gyroscope clips at about
+#: 523 deg/s, strides flagged ``gyro_saturated`` read 0.7 to 3.0 % longer than the
+#: unclipped ones of the same walk, so ``gyro_saturated`` is left out.
 KEPT_IN_MEANS: frozenset[str] = frozenset({"saturated"})
 
 #: Flags whose strides get no length (NaN): the length would be metres off.
@@ -147,8 +153,6 @@ class Strides(NamedTuple):
     duration_s: np.ndarray
     zero_velocity_s: np.ndarray
     moving_s: np.ndarray
-    stance_s: np.ndarray
-    swing_s: np.ndarray
     speed_m_s: np.ndarray
     flags: tuple[str, ...]
 
@@ -182,14 +186,20 @@ def _run_after(r: np.ndarray, i: np.ndarray) -> np.ndarray:
 
 
 def stride_points(
-    contacts: np.ndarray, stance: np.ndarray, fs_hz: float, stride_point: str = "stance"
+    contacts: np.ndarray,
+    stance: np.ndarray,
+    fs_hz: float,
+    stride_point: str = "stance",
+    *,
+    search_s: float = DEFAULTS.ic_search_s,
 ) -> np.ndarray:
     """The sample at which each contact's position is read for stride lengths, ``(k,)``.
 
-    ``"stance"``: the middle of the zero-velocity run that holds or follows the contact
-    (the contact sits within ``ic_search_s`` before that run's onset, or just after it),
-    at most :data:`STANCE_POINT_MAX_S` into the run, never before the contact; the contact
-    itself where no stance follows it. ``"contact"``: the contacts.
+    ``"stance"``: the middle of the zero-velocity run that holds the contact or begins
+    within ``search_s`` after it (a contact lies within ``ic_search_s`` before the onset
+    of its stance, or just after it: :func:`pipeline.events.initial_contacts`), at most
+    :data:`STANCE_POINT_MAX_S` into the run and never before the contact; the contact
+    itself where no such run follows it. ``"contact"``: the contacts.
     """
     ic = np.asarray(contacts, dtype=np.int64)
     if stride_point == "contact" or ic.size == 0:
@@ -197,12 +207,12 @@ def stride_points(
     if stride_point != "stance":
         raise ValueError(f"stride_point must be one of {STRIDE_POINTS}, got {stride_point!r}")
     r = _stance_runs(stance)
-    k = _run_after(r, ic)
-    has = k < r.shape[0]
-    kk = np.minimum(k, max(r.shape[0] - 1, 0))
     if not r.shape[0]:
         return ic.copy()
+    k = _run_after(r, ic)
+    kk = np.minimum(k, r.shape[0] - 1)
     s, e = r[kk, 0], r[kk, 1]
+    has = (k < r.shape[0]) & (s <= ic + int(round(search_s * fs_hz)))
     cap = max(1, int(round(STANCE_POINT_MAX_S * fs_hz)))
     mid = s + np.minimum((e - 1 - s) // 2, cap)
     return np.where(has, np.maximum(ic, mid), ic).astype(np.int64)
@@ -256,7 +266,6 @@ def extract_strides(
     fs_hz: float,
     *,
     points: np.ndarray | None = None,
-    toe_offs: np.ndarray | None = None,
     open_end: int | None = None,
     inserted: np.ndarray | None = None,
     saturated: np.ndarray | None = None,
@@ -275,9 +284,6 @@ def extract_strides(
     points:
         ``(k,)`` the sample read for each contact's position (:func:`stride_points`);
         the contacts themselves when ``None``.
-    toe_offs:
-        ``(k,)`` the toe-off after each contact (-1 where none was found), for
-        ``stance_s``/``swing_s``; NaN phases when ``None``.
     bout_edges:
         Sample indices where separately processed bouts meet: a stride across one is
         flagged ``edge``.
@@ -287,7 +293,7 @@ def extract_strides(
     if ic.size < 2:
         e = np.zeros(0)
         ei = np.zeros(0, dtype=np.int64)
-        return Strides(ei, ei, ei, ei, e, e, e, e, e, e, e, e, e, ())
+        return Strides(ei, ei, ei, ei, e, e, e, e, e, e, e, ())
     pts = ic if points is None else np.asarray(points, dtype=np.int64)
     i0, i1 = ic[:-1], ic[1:]
     p0, p1 = pts[:-1], pts[1:]
@@ -299,13 +305,6 @@ def extract_strides(
     cs = np.concatenate([[0], np.cumsum(stance, dtype=np.int64)])
     zero_v = (cs[i1] - cs[i0]) / fs_hz
     moving = duration - zero_v
-    if toe_offs is None:
-        stance_s = np.full(i0.size, np.nan)
-    else:
-        to = np.asarray(toe_offs, dtype=np.int64)[:-1]
-        ok = (to > i0) & (to < i1)
-        stance_s = np.where(ok, (to - i0) / fs_hz, np.nan)
-    swing_s = duration - stance_s
     speed = length / duration
     med = np.median(duration)
 
@@ -378,8 +377,6 @@ def extract_strides(
         duration,
         zero_v,
         moving,
-        stance_s,
-        swing_s,
         speed,
         tuple(flags),
     )
@@ -473,9 +470,7 @@ def check_plausibility(
     if finite.any():
         med_len = float(np.median(s.length_m[finite]))
         med_dur = float(np.median(s.duration_s))
-        path = float(
-            s.length_m[finite].sum() + med_len * (s.duration_s[~finite] / med_dur).sum()
-        )
+        path = float(s.length_m[finite].sum() + med_len * (s.duration_s[~finite] / med_dur).sum())
         final = float(np.linalg.norm(position_m[-1] - position_m[0]))
         if not loop and final > 1.2 * path + 2 * med_len:
             findings.append(f"final displacement {final:.1f} m beyond the {path:.1f} m path")
@@ -533,9 +528,7 @@ def check_plausibility(
     r = _stance_runs(stance)
     first = r[0] if r.shape[0] else None
     if first is None or first[0] > 0 or (first[1] - first[0]) < 0.5 * fs_hz:
-        where = (
-            "no rest" if first is None else f"its first rest is samples {first[0]}-{first[1]}"
-        )
+        where = "no rest" if first is None else f"its first rest is samples {first[0]}-{first[1]}"
         causes.append(
             f"a non-still opening ({where}): the gyroscope bias and the attitude are taken"
             " from motion; start the recording with 2 s standing still"

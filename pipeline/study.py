@@ -49,8 +49,6 @@ STRIDE_COLUMNS = [
     "duration_s",
     "zero_velocity_s",
     "moving_s",
-    "stance_s",
-    "swing_s",
     "speed_m_s",
     "flags",
 ]
@@ -221,8 +219,6 @@ def strides_table(runs: Iterable[TrialRun]) -> pd.DataFrame:
                         "duration_s": s.duration_s,
                         "zero_velocity_s": s.zero_velocity_s,
                         "moving_s": s.moving_s,
-                        "stance_s": s.stance_s,
-                        "swing_s": s.swing_s,
                         "speed_m_s": s.speed_m_s,
                         "flags": list(s.flags),
                     }

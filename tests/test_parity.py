@@ -284,9 +284,9 @@ def _errors(stage: str, tw: dict, rt: dict) -> dict[str, float]:
     has = np.isfinite(s_rt.length_m)  # no_stance/no_contact strides have no length
     return {
         "length": np.abs(s_tw.length_m[:k][has] - s_rt.length_m[has]).max(initial=0.0),
-        "horizontal": np.abs(
-            s_tw.length_horizontal_m[:k][has] - s_rt.length_horizontal_m[has]
-        ).max(initial=0.0),
+        "horizontal": np.abs(s_tw.length_horizontal_m[:k][has] - s_rt.length_horizontal_m[has]).max(
+            initial=0.0
+        ),
         "climb": np.abs(s_tw.climb_m[:k][has] - s_rt.climb_m[has]).max(initial=0.0),
         "final position": np.abs(s_tw.final_position_m - rt["position"][-1]).max(),
     }
@@ -316,7 +316,9 @@ def test_twin_equals_runtime(table, stage, case):
             assert d <= 1e-12, (name, d)
         has = np.isfinite(s_rt.length_m)
         np.testing.assert_array_equal(s_tw.has_length[:k], has)
-        assert np.abs(s_tw.speed_m_s[:k][has] - s_rt.speed_m_s[has]).max(initial=0) <= TOL["strides"]
+        assert (
+            np.abs(s_tw.speed_m_s[:k][has] - s_rt.speed_m_s[has]).max(initial=0) <= TOL["strides"]
+        )
         assert not s_tw.mask[k:].any() and s_tw.mask[:k].all()
 
 
