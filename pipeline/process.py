@@ -70,22 +70,17 @@ def clipped(
     out = np.zeros(x.shape[0], dtype=bool)
     gap = max(1, int(round(0.1 * fs_hz)))
     scales = np.asarray(full_scales, dtype=np.float64) * unit
+    hi, lo = x.max(axis=0), x.min(axis=0)
     for ax in range(x.shape[1]):
-        for sgn in (1.0, -1.0):
-            v = sgn * x[:, ax]
-            top = float(v.max(initial=0.0))
-            if top <= 0:
+        for sgn, top in ((1.0, float(hi[ax])), (-1.0, float(-lo[ax]))):
+            rel = top / scales - 1.0
+            if top <= 0 or not ((rel >= FULL_SCALE_BAND[0]) & (rel <= FULL_SCALE_BAND[1])).any():
                 continue
-            near = (top / scales - 1.0 >= FULL_SCALE_BAND[0]) & (
-                top / scales - 1.0 <= FULL_SCALE_BAND[1]
-            )
-            if not near.any():
-                continue
-            at = v >= (1 - CLIP_TOLERANCE) * top
+            at = sgn * x[:, ax] >= (1 - CLIP_TOLERANCE) * top
             starts = runs(at)[:, 0]
             if starts.size and 1 + int((np.diff(starts) > gap).sum()) >= 3:
                 out |= at
-    if stated is not None:
+    if stated is not None and max(hi.max(), -lo.min()) >= (1 - CLIP_TOLERANCE) * stated:
         out |= (np.abs(x) >= (1 - CLIP_TOLERANCE) * stated).any(axis=1)
     return out
 

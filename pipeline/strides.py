@@ -57,6 +57,8 @@ __all__ = [
     "extract_strides",
     "stride_points",
     "in_means",
+    "length_trusted",
+    "PHASE_FLAGS",
     "implausible_reasons",
     "check_plausibility",
     "Plausibility",
@@ -110,6 +112,11 @@ FLAG_VOCABULARY = tuple(FLAGS)
 #: 523 deg/s, strides flagged ``gyro_saturated`` read 0.7 to 3.0 % longer than the
 #: unclipped ones of the same walk, so ``gyro_saturated`` is left out.
 KEPT_IN_MEANS: frozenset[str] = frozenset({"saturated"})
+
+#: Flags that say where in a walk a stride lies, not that its length is wrong: such
+#: strides are left out of trial means (a gait summary describes steady walking) but
+#: compared with a reference like any other (:func:`length_trusted`).
+PHASE_FLAGS = frozenset({"start", "end", "pause"})
 
 #: Flags whose strides get no length (NaN): the length would be metres off.
 NO_LENGTH = frozenset({"no_stance", "no_contact"})
@@ -172,6 +179,13 @@ def in_means(flags, include: frozenset[str] | set[str] = frozenset()) -> np.ndar
     keep = KEPT_IN_MEANS | frozenset(include)
     out = [not (set(f.split(";")) - keep - {""}) for f in flags]
     return np.asarray(out, dtype=bool)
+
+
+def length_trusted(flags) -> np.ndarray:
+    """``(k,)`` bool: strides whose length the pipeline trusts, wherever they lie in the
+    walk (flags of :data:`PHASE_FLAGS` and :data:`KEPT_IN_MEANS` only): those that an
+    agreement with mocap or a fit compares."""
+    return in_means(flags, PHASE_FLAGS)
 
 
 def _stance_runs(stance: np.ndarray) -> np.ndarray:

@@ -20,7 +20,8 @@ For one leg of one trial (:func:`match_leg`):
    ``stride_point="contact"``). The distance between them is taken in 3D and in the
    plane orthogonal to the mocap's up axis. Only strides captured in full by both
    systems count (both ends and every frame between them valid in the mocap, no
-   excluded gap), and only those the runtime did not flag (``included``);
+   excluded gap), and only those whose length the runtime trusts (``included``: no
+   flag but ``start``, ``end``, ``pause`` or ``saturated``);
 4. mocap gait events from the plate alone (:mod:`pipeline.agreement.mocap_events`). Each
    IMU contact, mapped onto the mocap clock, is matched to the nearest event within
    ``tolerance_s`` (one to one). A stride whose two contacts match two successive events
@@ -50,6 +51,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..errors import InputError
+from ..strides import length_trusted
 from ..study import LegRun, TrialRun
 from ..types import Trial
 from .clock import ClockMap, Sync, cross_correlate
@@ -159,7 +161,9 @@ class LegMatch:
     captured:
         Captured in full by the mocap (both ends valid, no missing frame between).
     trusted:
-        The runtime did not flag it.
+        The runtime trusts its length: no flag, or only flags that say where in the walk
+        it lies (``start``, ``end``, ``pause``) or one kept in means
+        (:func:`pipeline.strides.length_trusted`).
     flags:
         The runtime's flags.
     mocap_duration_s:
@@ -220,7 +224,7 @@ class LegMatch:
 
     @property
     def included(self) -> np.ndarray:
-        """Counts in the agreement table: captured in full and not flagged."""
+        """Counts in the agreement table: captured in full and its length trusted."""
         return self.captured & self.trusted
 
     def lengths(self, length: str = "horizontal") -> tuple[np.ndarray, np.ndarray]:
@@ -396,7 +400,7 @@ def match_leg(
     ref3, refh, cap = reference_strides(
         track, cm.to_mocap(s.i_length_start), cm.to_mocap(s.i_length_end)
     )
-    trusted = s.trusted
+    trusted = length_trusted(s.flags)
 
     ok = cap & trusted & (refh > 0.05)
     if ok.sum() >= 2:
