@@ -26,7 +26,6 @@ DEFAULT_THRESHOLD_M_S2 = 0.05 * STANDARD_GRAVITY_M_S2
 AHRS_NAMES = ("mahony", "vqf")
 EDGE_MODES = ("rest", "matlab", "scipy")
 ZUPT_MODES = ("plain", "pivot")
-STRIDE_POINTS = ("stance", "contact")
 
 
 @dataclass(frozen=True)
@@ -81,11 +80,6 @@ class LegParams:
     ic_search_s:
         A peak must lie within this time before the onset of a stance period (an
         initial contact starts stance).
-    stride_point:
-        Where a stride's length is read: ``"stance"`` (default), the positions in the
-        zero-velocity runs that follow its two initial contacts, where the foot is
-        placed; ``"contact"``, at the contacts themselves (the seed's definition; at a
-        heel strike the foot is still moving). See :mod:`pipeline.strides`.
     """
 
     stationary_threshold_m_s2: float = DEFAULT_THRESHOLD_M_S2
@@ -106,7 +100,6 @@ class LegParams:
     ic_min_interval_s: float = 0.5
     ic_rel_height: float = 0.1
     ic_search_s: float = 0.35
-    stride_point: str = "stance"
 
     def __post_init__(self) -> None:
         def positive(name: str) -> None:
@@ -137,10 +130,6 @@ class LegParams:
             )
         if self.zupt not in ZUPT_MODES:
             raise InputError(f"parameter zupt must be one of {ZUPT_MODES}, got {self.zupt!r}")
-        if self.stride_point not in STRIDE_POINTS:
-            raise InputError(
-                f"parameter stride_point must be one of {STRIDE_POINTS}, got {self.stride_point!r}"
-            )
         if self.init_iterations < 0:
             raise InputError(f"parameter init_iterations must be >= 0, got {self.init_iterations}")
 

@@ -21,7 +21,7 @@ from .orientation import estimate_orientation
 from .params import DEFAULTS, LegParams
 from .quaternion import conjugate, rotate
 from .stance import detect_stance, runs
-from .strides import TURN_DEG, Strides, extract_strides, stride_points
+from .strides import TURN_DEG, Strides, extract_strides
 
 __all__ = [
     "LegResult",
@@ -32,61 +32,12 @@ __all__ = [
     "PIVOT_RADIUS_RANGE_M",
     "SATURATION_ACC_M_S2",
     "SATURATION_GYR_RAD_S",
-    "clipped",
 ]
 
 #: Sensor ranges of the seed's bracelets (x-OSC: +-16 g, +-2000 deg/s); samples within
-#: 0.5 % of them count as saturated, as do samples at a ceiling found in the data
-#: (:func:`clipped`).
+#: 0.5 % of them count as saturated.
 SATURATION_ACC_M_S2 = 16.0 * STANDARD_GRAVITY_M_S2
 SATURATION_GYR_RAD_S = 2000.0 * DEG2RAD
-
-#: Within this share of an axis's largest magnitude a sample is at its ceiling.
-CLIP_TOLERANCE = 0.005
-
-#: Full-scale ranges that IMUs are sold with: accelerometers in g, gyroscopes in deg/s.
-FULL_SCALES_G = (2.0, 4.0, 8.0, 16.0, 24.0, 32.0, 64.0)
-FULL_SCALES_DEG_S = (125.0, 250.0, 300.0, 500.0, 1000.0, 2000.0, 4000.0)
-#: A ceiling this close to a full scale (as shares of it) is that range: calibrated
-#: output clips a little off the nominal range (the pyshoe gyroscope, +-500 deg/s, at
-#: about 523 deg/s; the x-IMU accelerometer, +-8 g, at 7.99 g and 7.84 g).
-FULL_SCALE_BAND = (-0.03, 0.06)
-
-
-def clipped(
-    x: np.ndarray,
-    fs_hz: float,
-    full_scales: tuple[float, ...],
-    unit: float = 1.0,
-    stated: float | None = None,
-) -> np.ndarray:
-    """``(n,)`` bool: samples at a sensor's ceiling on some axis of ``x`` ``(n, 3)``.
-
-    A recording does not say its sensor's range, and real ones clip below the seed's
-    bracelets' +-16 g and +-2000 deg/s. An axis (each sign apart) clips at its largest
-    magnitude ``top`` when that is reached (within :data:`CLIP_TOLERANCE`) at least three
-    times at least 0.1 s apart (a natural peak does not repeat to 0.5 % across strides,
-    a ceiling does) and ``top`` lies within :data:`FULL_SCALE_BAND` of one of
-    ``full_scales`` (in units of ``unit``, e.g. g in m/s^2); its samples within
-    :data:`CLIP_TOLERANCE` of ``top`` are then clipped. Samples within 0.5 % of a
-    ``stated`` range (the seed's bracelets', in the units of ``x``) count in any case.
-    """
-    out = np.zeros(x.shape[0], dtype=bool)
-    gap = max(1, int(round(0.1 * fs_hz)))
-    scales = np.asarray(full_scales, dtype=np.float64) * unit
-    hi, lo = x.max(axis=0), x.min(axis=0)
-    for ax in range(x.shape[1]):
-        for sgn, top in ((1.0, float(hi[ax])), (-1.0, float(-lo[ax]))):
-            rel = top / scales - 1.0
-            if top <= 0 or not ((rel >= FULL_SCALE_BAND[0]) & (rel <= FULL_SCALE_BAND[1])).any():
-                continue
-            at = sgn * x[:, ax] >= (1 - CLIP_TOLERANCE) * top
-            starts = runs(at)[:, 0]
-            if starts.size and 1 + int((np.diff(starts) > gap).sum()) >= 3:
-                out |= at
-    if stated is not None and max(hi.max(), -lo.min()) >= (1 - CLIP_TOLERANCE) * stated:
-        out |= (np.abs(x) >= (1 - CLIP_TOLERANCE) * stated).any(axis=1)
-    return out
 
 
 class LegResult(NamedTuple):
@@ -358,24 +309,35 @@ def process_leg(
             open_end = min(open_end, s + res.open_end)
         bout_edges.append(e)
     ic_all = np.concatenate(contacts) if contacts else np.zeros(0, dtype=np.int64)
-    sat_acc = clipped(acc_m_s2, fs_hz, FULL_SCALES_G, STANDARD_GRAVITY_M_S2, SATURATION_ACC_M_S2)
-    sat_gyr = clipped(gyr_rad_s, fs_hz, FULL_SCALES_DEG_S, DEG2RAD, SATURATION_GYR_RAD_S)
+    sat = None
+    lim_a, lim_g = 0.995 * SATURATION_ACC_M_S2, 0.995 * SATURATION_GYR_RAD_S
+    if (
+        max(acc_m_s2.max(), -acc_m_s2.min()) >= lim_a
+        or max(gyr_rad_s.max(), -gyr_rad_s.min()) >= lim_g
+    ):
+        sat = (np.abs(acc_m_s2) >= 0.995 * SATURATION_ACC_M_S2).any(axis=1) | (
+            np.abs(gyr_rad_s) >= 0.995 * SATURATION_GYR_RAD_S
+        ).any(axis=1)
     strides = extract_strides(
         position,
         ic_all,
         stance,
         fs_hz,
-        points=stride_points(
-            ic_all, stance, fs_hz, params.stride_point, search_s=params.ic_search_s
-        ),
         open_end=open_end,
         inserted=inserted,
-        saturated=sat_acc if sat_acc.any() else None,
-        gyro_saturated=sat_gyr if sat_gyr.any() else None,
+        saturated=sat,
         yaw_rad=yaw,
         turn_deg=turn_deg,
-        bout_edges=np.asarray(bout_edges[:-1], dtype=np.int64),
     )
+    if len(bouts) > 1 and strides.n:  # a stride across a bout boundary is not trusted
+        cross = np.zeros(strides.n, dtype=bool)
+        for b in bout_edges[:-1]:
+            cross |= (strides.i_start < b) & (strides.i_end >= b)
+        flags = tuple(
+            ";".join(x for x in (f, "edge") if x) if c and "edge" not in f else f
+            for f, c in zip(strides.flags, cross, strict=True)
+        )
+        strides = strides._replace(flags=flags)
     return LegResult(
         strides,
         ic_all,
