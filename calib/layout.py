@@ -54,8 +54,7 @@ class LegData(NamedTuple):
     """``(K-1,)`` bool: stride ``k`` from contact ``k`` to ``k + 1`` exists."""
     pivot_r_m: np.ndarray
     """``(3,)`` ankle-to-sensor vector of the pivot-aware update (sensor frame), at
-    :attr:`pipeline.params.LegParams.pivot_radius_m`, or the runtime's estimate where
-    that is ``None``."""
+    :attr:`pipeline.params.LegParams.pivot_radius_m`."""
 
 
 def build_leg(
@@ -114,16 +113,8 @@ def build_leg(
         InitialRest(init, q_init, dq_init, np.asarray(float(fs_hz))),
         slots.contacts,
         slots.stride_mask,
-        _pivot_r(params, res, acc_m_s2, (s, e)),
+        pivot_vector(params, acc_m_s2, (s, e)),
     )
-
-
-def _pivot_r(params: LegParams, res, acc_m_s2, init_rest) -> np.ndarray:
-    """The runtime's own pivot vector (estimated per bout where ``pivot_radius_m`` is
-    ``None``), else the fixed one."""
-    if params.zupt == "pivot" and params.pivot_radius_m is None:
-        return np.asarray(res.pivot_r_m[0], dtype=np.float64)
-    return pivot_vector(params, acc_m_s2, init_rest)
 
 
 def _initial_quaternion(init_acc: np.ndarray, fs_hz: float, params: LegParams):

@@ -683,10 +683,6 @@ def run_case(case: Case, variants: bool, warnings_out: list[str]) -> Run:
             run = Run(case, leg.fs_hz, leg.fs_source)
             run.diagnostics = _diagnostics(rec, leg.fs_hz, leg.result.stance, p)
             run.diagnostics["warnings"] = "; ".join(leg.notes)
-            if leg.result.pivot_r_m:  # the pivot-aware update's radius (first bout)
-                run.diagnostics["pivot_radius_used_m"] = float(
-                    np.linalg.norm(leg.result.pivot_r_m[0])
-                )
             for w in leg.notes:
                 warnings_out.append(f"{case.dataset}/{case.name}: {w}")
         s = leg.result.strides

@@ -68,10 +68,6 @@ class LegParams:
         direction from the sensor towards the ankle). ``pivot_axis=None`` (default) takes
         it from the standing rest: the shank is upright when standing, so the direction
         towards the ankle is the measured "down", ``-a / |a|`` over the first rest.
-        ``pivot_radius_m=None`` ("estimate", the shank mount's default): each bout's
-        ankle-to-sensor vector is solved from its own turning stance samples
-        (:func:`pipeline.process.estimate_pivot_vector`), falling back to 0.28 m with a
-        warning where too few samples turn or the radius is implausible.
     ic_min_interval_s:
         Two initial contacts of one leg are at least this far apart.
     ic_rel_height:
@@ -95,7 +91,7 @@ class LegParams:
     init_iterations: int = 2000
     init_rest_max_s: float = 2.0
     zupt: str = "plain"
-    pivot_radius_m: float | None = 0.28
+    pivot_radius_m: float = 0.28
     pivot_axis: tuple[float, float, float] | None = None
     ic_min_interval_s: float = 0.5
     ic_rel_height: float = 0.1
@@ -116,10 +112,9 @@ class LegParams:
             "ic_rel_height",
             "ic_search_s",
             "init_rest_max_s",
+            "pivot_radius_m",
         ):
             positive(name)
-        if self.pivot_radius_m is not None:
-            positive("pivot_radius_m")
         if self.fs_effective_hz is not None:
             positive("fs_effective_hz")
         if self.ahrs not in AHRS_NAMES:
