@@ -145,6 +145,12 @@ class Reference:
     end: np.ndarray
     length_m: np.ndarray
     what: str
+    #: the foot's change of heading over each stride (deg, from the toe-minus-ankle
+    #: direction at its two ends), where the reference data give it
+    turn_deg: np.ndarray | None = None
+    #: the same strides measured at the toe marker instead (m): on a turning stride a
+    #: point on the foot ahead of the ankle travels a different distance
+    toe_length_m: np.ndarray | None = None
 
     @property
     def n(self) -> int:
@@ -176,11 +182,25 @@ def neura_reference(data: Path, side: str) -> Reference:
     mid = (r[:, 0] + r[:, 1] - 1) / 2.0
     a0, a1 = _anchors(r[:, 0].astype(np.float64), r[:, 1] - 1.0, 100.0)
     key = {"left": "LTIO", "right": "RTIO"}[side]
-    pos = vicon[[f"{key}_1", f"{key}_2", f"{key}_3"]].to_numpy(dtype=np.float64)
-    t = np.arange(pos.shape[0])
-    at = np.stack([np.interp(mid, t, pos[:, k]) for k in range(3)], axis=1)
-    length = np.linalg.norm(np.diff(at[:, :2], axis=0), axis=1)
-    return Reference(a0, a1, length, f"{key} at stance middles ({col})")
+
+    def at_middles(name: str) -> np.ndarray:
+        pos = vicon[[f"{name}_1", f"{name}_2", f"{name}_3"]].to_numpy(dtype=np.float64)
+        t = np.arange(pos.shape[0])
+        return np.stack([np.interp(mid, t, pos[:, k]) for k in range(3)], axis=1)
+
+    ankle, toe = at_middles(key), at_middles(key[0] + "TOE")
+    length = np.linalg.norm(np.diff(ankle[:, :2], axis=0), axis=1)
+    toe_length = np.linalg.norm(np.diff(toe[:, :2], axis=0), axis=1)
+    foot = toe - ankle
+    heading = np.unwrap(np.arctan2(foot[:, 1], foot[:, 0]))
+    return Reference(
+        a0,
+        a1,
+        length,
+        f"{key} at stance middles ({col})",
+        turn_deg=np.rad2deg(np.diff(heading)),
+        toe_length_m=toe_length,
+    )
 
 
 def _speed(pos_m: np.ndarray, fs: float, half: int = 2) -> np.ndarray:
@@ -880,6 +900,8 @@ def method_rows(run: Run) -> tuple[list[dict], list[dict]]:
                             "ref_m": float(case.ref.length_m[k_ref]),
                             "stride_flags": st.flags[k_imu] if st.flags else "",
                             "ref_id": f"{case.name}#{int(k_ref)}",
+                            "ref_turn_deg": _at(case.ref.turn_deg, k_ref),
+                            "ref_toe_m": _at(case.ref.toe_length_m, k_ref),
                         }
                     )
             else:  # borders: segmentation agreement
@@ -908,11 +930,30 @@ def method_rows(run: Run) -> tuple[list[dict], list[dict]]:
     return rows, strides
 
 
+def _at(values: np.ndarray | None, k: int) -> float:
+    return float(values[k]) if values is not None else float("nan")
+
+
+#: a reference stride whose foot turns by more than this (deg) is a turning stride in the
+#: ``straight`` rows: there the ankle marker and a sensor on the foot or above the ankle
+#: travel different distances (see :func:`neura_reference`)
+TURN_DEG = 30.0
+
+
 def pooled_rows(strides: pd.DataFrame) -> list[dict]:
+    """One row per group and method over all its matched strides; where the reference
+    gives each stride's turn, a second row (``<group> straight``) over the strides whose
+    foot turns by at most :data:`TURN_DEG`."""
     out = []
     if strides.empty:
         return out
-    for (group, method), g in strides.groupby(["group", "method"], sort=False):
+    groups = [((g, m), x, g) for (g, m), x in strides.groupby(["group", "method"], sort=False)]
+    if "ref_turn_deg" in strides:
+        turn = strides["ref_turn_deg"].abs()
+        straight = strides[turn.notna() & (turn <= TURN_DEG)]
+        for (g, m), x in straight.groupby(["group", "method"], sort=False):
+            groups.append(((g, m), x, f"{g} straight"))
+    for (_, method), g, group in groups:
         row = {
             "dataset": group,
             "recording": "ALL",
@@ -1089,7 +1130,7 @@ def build(args, log=print) -> tuple[pd.DataFrame, pd.DataFrame, list[str], pd.Da
     for group in dict.fromkeys(c.group for c in cases):
         parts.append(table[[c.group == group for c in _case_of(table, cases)]])
         if not pooled.empty:
-            parts.append(pooled[pooled["dataset"] == group])
+            parts.append(pooled[pooled["dataset"].isin([group, f"{group} straight"])])
     table = pd.concat([p for p in parts if not p.empty], ignore_index=True)
     diag = pd.DataFrame(
         [

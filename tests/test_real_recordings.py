@@ -66,6 +66,37 @@ def test_neura_reference_has_the_readmes_7_left_and_6_right_intervals():
     assert (right.length_m < 0.9).sum() == 1 and (np.sort(right.length_m)[1:] > 1.0).all()
 
 
+def test_neura_reference_gives_each_strides_turn_and_its_length_at_the_toe():
+    shared_file("neura-sparse-sample/vicon/S02-Trial-Walk-1.csv")
+    for side in ("left", "right"):
+        ref = R.neura_reference(SHARED_DATA, side)
+        assert ref.turn_deg.shape == ref.toe_length_m.shape == ref.length_m.shape
+        # straight, turn about, straight back: the foot's turns add up to half a circle
+        assert 150.0 < abs(ref.turn_deg.sum()) < 210.0
+        straight = np.abs(ref.turn_deg) <= R.TURN_DEG
+        assert 3 <= straight.sum() < ref.n
+        # on a straight stride the toe travels as far as the ankle; on a turn it does not
+        np.testing.assert_allclose(ref.toe_length_m[straight], ref.length_m[straight], atol=0.03)
+        assert np.abs(ref.toe_length_m - ref.length_m)[~straight].max() > 0.1
+
+
+def test_pooled_rows_add_a_straight_row_where_turns_are_known():
+    strides = pd.DataFrame(
+        {
+            "group": ["g"] * 3,
+            "mount": ["foot"] * 3,
+            "method": [R.RUNTIME_DEFAULT] * 3,
+            "imu_m": [1.0, 1.1, 0.5],
+            "ref_m": [1.0, 1.0, 0.25],
+            "stride_flags": ["", "", "turn"],
+            "ref_turn_deg": [5.0, -10.0, 170.0],
+        }
+    )
+    rows = {r["dataset"]: r for r in R.pooled_rows(strides)}
+    assert rows["g"]["n_matched"] == 3 and rows["g straight"]["n_matched"] == 2
+    assert rows["g straight"]["mean_pct"] == pytest.approx(5.0)
+
+
 def test_gaitmap_borders_and_the_xio_loop_closes():
     shared_file("gaitmap-healthy/stride_borders_sample_ic_stride.csv")
     for side in ("left", "right"):
