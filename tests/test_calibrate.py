@@ -357,6 +357,41 @@ def test_a_fit_that_ends_at_a_bound_is_refitted_from_a_harder_start(sim, monkeyp
     assert calls == [(0.1, 0.005)]
 
 
+@pytest.mark.slow
+def test_a_threshold_at_its_bound_after_both_annealings_keeps_the_mounts_default(sim, monkeypatch):
+    """Issue 18: a stance threshold with no minimum inside its range is not determined:
+    it keeps its start (the mount's default), the rest is fitted again, and the fit says
+    so; a rate at its bound stays an error."""
+    import calib.calibrate.rounds as R
+
+    real = R._fit_rounds
+    spec = CalibrationSpec({"mocap": 1.0})
+
+    def first_threshold_runs_away(setup, spec, temps):
+        params = setup.problem.params
+        i = next(k for k, p in enumerate(params) if p.kind == "threshold")
+        if params[i].free:
+            raise R._AtBound(f"{params[i].name} ran to its bound", index=i, kind="threshold")
+        return real(setup, spec, temps)
+
+    monkeypatch.setattr(R, "_fit_rounds", first_threshold_runs_away)
+    cal = calibrate(sim[1], spec)
+    params = cal.result.problem.params
+    i = next(k for k, p in enumerate(params) if p.kind == "threshold")
+    assert not params[i].free and "ran it to its bound" in params[i].reason
+    assert cal.result.values[i] == params[i].init  # the mount's default, untouched
+    assert any("kept at the mount's default" in n for n in cal.notes)
+    assert any(p.free for p in params) and cal.parity_max_mm < 5.0
+
+    def rate_runs_away(setup, spec, temps):
+        i = next(k for k, p in enumerate(setup.problem.params) if p.kind == "fs")
+        raise R._AtBound("rate ran to its bound", index=i, kind="fs")
+
+    monkeypatch.setattr(R, "_fit_rounds", rate_runs_away)
+    with pytest.raises(FitError, match="rate ran to its bound"):
+        calibrate(sim[1], spec)
+
+
 def test_pivot_radius_is_fitted_only_across_wearers_who_share_devices(sim):
     """Which wearers get a fitted pivot radius (no fit, only the parameter set-up): the
     first wearer of a group linked by shared devices is the anchor."""

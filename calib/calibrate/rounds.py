@@ -39,7 +39,12 @@ __all__ = ["calibrate", "stride_effects", "STRIDE_SE_TOL_PCT"]
 
 
 class _AtBound(FitError):
-    """A fitted value within 1 % of its range's edge."""
+    """A fitted value within 1 % of its range's edge: which one (its index among the
+    problem's parameters) and of what kind, where known."""
+
+    def __init__(self, message: str, index: int | None = None, kind: str | None = None):
+        super().__init__(message)
+        self.index, self.kind = index, kind
 
 
 #: A fitted value is exported only where one standard error of it moves the mean stride
@@ -89,8 +94,7 @@ def calibrate(study: Study | tuple[Trial, ...], spec: CalibrationSpec) -> Calibr
     setup = initial_problem(trials, spec)
     if prior_note:
         setup = replace(setup, notes=(*setup.notes, prior_note))
-    cal = _fit_annealed(setup, spec)
-    held: list[str] = []
+    cal, setup, held = _fit_holding_thresholds(setup, spec)
     for _ in range(2):
         effects = stride_effects(cal)
         weak = _weak(cal, effects)
@@ -108,8 +112,9 @@ def calibrate(study: Study | tuple[Trial, ...], spec: CalibrationSpec) -> Calibr
                 "objective that determines them (--objective mocap, timestamps)"
             )
         held += [params[i].name for i in sorted(weak)]
-        setup = replace(setup, params=list(params), problem=replace(setup.problem, params=params))
-        cal = _fit_annealed(setup, spec)
+        setup = _with_params(setup, params)
+        cal, setup, more = _fit_holding_thresholds(setup, spec)
+        held += more
     effects = stride_effects(cal)
     notes = list(cal.notes)
     if held:
@@ -118,6 +123,59 @@ def calibrate(study: Study | tuple[Trial, ...], spec: CalibrationSpec) -> Calibr
             f" or one standard error moves strides by more than {STRIDE_SE_TOL_PCT:g} %)"
         )
     return replace(cal, notes=tuple(notes), stride_se_pct=effects)
+
+
+def _with_params(setup: Setup, params) -> Setup:
+    params = tuple(params)
+    return replace(setup, params=list(params), problem=replace(setup.problem, params=params))
+
+
+def _fit_holding_thresholds(setup: Setup, spec: CalibrationSpec) -> tuple[Calibrated, Setup, list]:
+    """:func:`_fit_annealed`, where a stance threshold that ends at its bound after both
+    annealings is held at its start (the mount's default) and the rest is fitted again.
+
+    A threshold at its bound is one the data do not determine: the cost keeps falling
+    towards the edge of its range (towards no stance at all, or stance that swallows the
+    swing), with no minimum inside it. Issue 18's rule for such a threshold is to keep the
+    mount's default and say so. A rate, scale or radius at its bound stays an error: those
+    are physical values of a device or a wearer, and one at its bound means the
+    recordings or the objectives are wrong.
+
+    Returns the fit, the set-up it was made from (with the held thresholds fixed) and the
+    names of the values held.
+    """
+    held: list[str] = []
+    while True:
+        try:
+            return _fit_annealed(setup, spec), setup, held
+        except _AtBound as e:
+            params = setup.problem.params
+            i = e.index
+            if e.kind != "threshold" or i is None or not params[i].free:
+                raise
+            reason = (
+                f"not determined: the fit ran it to its bound ({e}); kept at the mount's "
+                f"default {params[i].init:.4g} m/s^2"
+            )
+            params = tuple(
+                replace(p, free=False, reason=reason) if k == i else p for k, p in enumerate(params)
+            )
+            if not any(p.free for p in params):
+                raise FitError(
+                    f"no value is determined by the data: {params[i].name}: {reason};"
+                    " no calibration written: fit on more trials or strides, or add an "
+                    "objective that determines them (--objective mocap, timestamps)"
+                ) from None
+            setup = _with_params(setup, params)
+            setup = replace(
+                setup,
+                notes=(
+                    *setup.notes,
+                    f"{params[i].name} ran to its bound in both annealings: kept at the "
+                    f"mount's default ({params[i].init:.4g} m/s^2), the rest fitted again",
+                ),
+            )
+            held.append(params[i].name)
 
 
 def _with_timestamps_prior(spec: CalibrationSpec, trials) -> tuple[CalibrationSpec, str]:
@@ -349,7 +407,7 @@ def _between(problem: FitProblem, start: np.ndarray, end: np.ndarray, frac: floa
 
 
 def _check_bounds(result: FitResult, params) -> None:
-    for p, v in zip(params, result.values, strict=True):
+    for i, (p, v) in enumerate(zip(params, result.values, strict=True)):
         if not p.free:
             continue
         lo, hi = p.bounds
@@ -357,5 +415,7 @@ def _check_bounds(result: FitResult, params) -> None:
             raise _AtBound(
                 f"{p.kind} of {p.owner} ({p.side}) ran to its bound ({v:.6g}, range {lo:.6g} to "
                 f"{hi:.6g}): the data cannot support a physical value; check the recordings "
-                "and the objectives"
+                "and the objectives",
+                index=i,
+                kind=p.kind,
             )
