@@ -63,6 +63,17 @@ def test_before_after_table_on_the_same_strides():
     assert set(common.columns) >= {"imu_none_m", "imu_mocap_m", "ref_length_m"}
 
 
+def test_before_after_table_without_a_calibration_keeps_the_uncalibrated_strides():
+    """No calibration written (every fit refused): the table still compares the
+    uncalibrated run's included strides, not none."""
+    before = _strides(drop={("left", 0)})
+    table, common = before_after_table(before, {})
+    r = table.set_index(["calibration", "side"])
+    assert list(table["calibration"].unique()) == ["none"]
+    assert r.loc[("none", "both"), "n"] == 11 == len(common)
+    assert r.loc[("none", "right"), "eps_mean_mm"] == pytest.approx(2.0)
+
+
 def test_demo_writes_the_table_figure_and_report(tmp_path, capsys):
     from calib.commands.demo import _before_after
 

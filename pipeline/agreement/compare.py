@@ -134,8 +134,18 @@ def before_after_table(
             if common is None
             else common.merge(pairs, on=[*keys, "ref_length_m", "imu_none_m"])
         )
-    if common is None:
-        common = pd.DataFrame(columns=[*keys, "ref_length_m", "imu_none_m"])
+    if common is None:  # no calibration: every stride the uncalibrated run includes
+        inc = uncalibrated[uncalibrated["included"].astype(bool)]
+        common = pd.DataFrame(
+            {
+                "subject": inc["subject"].to_numpy(),
+                "trial": inc["trial"].to_numpy(),
+                "side": inc["side"].to_numpy(),
+                "stride_before": inc["stride"].to_numpy(dtype=int),
+                "ref_length_m": inc["ref_length_m"].to_numpy(dtype=float),
+                "imu_none_m": (inc["ref_length_m"] + inc["eps_mm"] / 1000.0).to_numpy(float),
+            }
+        )
     n_included = {"none": uncalibrated}
     n_included.update(calibrated)
     rows = []
