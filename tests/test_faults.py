@@ -899,3 +899,111 @@ def test_cohort_status_is_class_and_bounded_message():
     assert s == "InputError: 'a.csv', line 2: bad?[31m cell"
     assert len(_status(InputError("x"), "y" * 5000)) <= STATUS_MAX_CHARS + len("InputError: ")
     assert _status(InputError(""), "") == "InputError"
+
+
+# ----------------------------------------------------------------------------- mocap of another trial
+
+
+def _mocap_swapped(manifest: Path, dest: Path, rows_of, mocap_of: str | None) -> Path:
+    """``manifest``'s rows chosen by ``rows_of(frame)``, paths made absolute, their
+    ``mocap_path`` taken from the same subject's trial ``mocap_of`` (None: their own)."""
+    rows = pd.read_csv(manifest, dtype=str, keep_default_na=False)
+    for col in ("imu_path", "mocap_path"):
+        rows[col] = [str((manifest.parent / p).resolve()) for p in rows[col]]
+    keep = rows[rows_of(rows)].copy()
+    if mocap_of is not None:
+        same = (rows["trial"] == mocap_of) & (rows["subject"] == keep["subject"].iloc[0])
+        by_side = rows[same].set_index("side")["mocap_path"]
+        keep["mocap_path"] = [by_side[s] for s in keep["side"]]
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    keep.to_csv(dest, index=False)
+    return dest
+
+
+@pytest.fixture(scope="module")
+def two_trials(tmp_path_factory) -> Path:
+    """The paper preset with two trials per wearer (the issue's case): its manifest."""
+    out = tmp_path_factory.mktemp("sim2")
+    args = ["simulate", "--preset", "paper", "--trials", "2", "--seed", "0", "--out", str(out)]
+    assert main(args) == 0
+    return out / "manifest.csv"
+
+
+@pytest.mark.parametrize("subject", ["H01", "S01"])
+def test_xcorr_on_another_trials_mocap_refused(two_trials, tmp_path, capsys, subject):
+    """`evaluate --offset xcorr` on the trial's own mocap runs; on the same wearer's other
+    trial (as alike as walks get on the simulator) it is refused in one line naming the
+    mocap file, the trial, the figure and the fix, and writes nothing."""
+
+    def rows_of(r):
+        return (r["subject"] == subject) & (r["trial"] == "T01")
+
+    own = _mocap_swapped(two_trials, tmp_path / "own.csv", rows_of, None)
+    assert main(["evaluate", str(own), "--offset", "xcorr", "--out", str(tmp_path / "ev1")]) == 0
+    capsys.readouterr()
+    other = _mocap_swapped(two_trials, tmp_path / "other.csv", rows_of, "T02")
+    out = tmp_path / "ev2"
+    assert main(["evaluate", str(other), "--offset", "xcorr", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err
+    assert f"{subject}_T02.csv' (trial {subject}/T01): this mocap does not look like" in err
+    assert re.search(r"left \d\.\d\d \(r 0\.\d+ vs 0\.\d+, angular rate, needs 4\.3\)", err)
+    assert "check mocap_path" in err and "mocap_offset_s" in err
+    assert not out.exists()
+
+
+def test_alignment_distinctness_separates_own_and_other_trial(two_trials):
+    """The figure behind the refusal, per trial: the geometric mean over both legs of
+    the distinctness is above MIN_DISTINCTNESS for each trial's own mocap and below it
+    for the same wearer's other trial."""
+    import dataclasses
+
+    import numpy as np
+
+    from pipeline.agreement import match_leg
+    from pipeline.agreement.match import MIN_DISTINCTNESS
+    from pipeline.io import read_study
+    from pipeline.study import process_trial
+
+    trials = {(t.subject, t.trial): t for t in read_study(two_trials).trials}
+    for (subject, trial), t in trials.items():
+        other = trials[(subject, "T02" if trial == "T01" else "T01")]
+        run = process_trial(t)
+        for mocap_of, own in ((t, True), (other, False)):
+            swapped = dataclasses.replace(t, mocap=mocap_of.mocap, mocap_links=mocap_of.mocap_links)
+            q = [
+                match_leg(swapped, leg, offset="xcorr", check_offset=False).sync.distinctness
+                for leg in run.legs.values()
+            ]
+            gm = float(np.exp(np.mean(np.log(q))))
+            limit = MIN_DISTINCTNESS["angular rate"]
+            assert (gm > limit) if own else (gm < limit), (subject, trial, own, q)
+
+
+def test_xcorr_on_another_walks_vicon_refused_pyshoe(tmp_path, capsys):
+    """On the real pyshoe walks (one Vicon marker: specific force), `--offset xcorr`
+    finds the walk's own Vicon (offset within 20 ms of the dataset's 0) and refuses
+    another walk's, in one line."""
+    from conftest import shared_file
+
+    manifest = shared_file("pyshoe-vicon/manifest.csv")
+    walk = "2017-11-22-11-22-03"
+
+    def rows_of(r):
+        return r["trial"] == walk
+
+    own = _mocap_swapped(manifest, tmp_path / "own.csv", rows_of, None)
+    out = tmp_path / "ev1"
+    assert main(["evaluate", str(own), "--offset", "xcorr", "--out", str(out)]) == 0
+    capsys.readouterr()
+    contacts = pd.read_csv(out / "contacts.csv")
+    assert (contacts["offset_source"] == "xcorr").all()
+    assert (contacts["offset_s"].abs() < 0.02).all()
+    other = _mocap_swapped(manifest, tmp_path / "other.csv", rows_of, "2017-11-22-11-36-45")
+    out = tmp_path / "ev2"
+    assert main(["evaluate", str(other), "--offset", "xcorr", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err
+    assert f"(trial pyshoe/{walk}): this mocap does not look like" in err
+    assert "specific force, needs 1.4" in err
+    assert not out.exists()

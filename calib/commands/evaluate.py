@@ -41,7 +41,8 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--no-offset-check",
         action="store_true",
-        help="do not refuse a manifest offset that the cross-correlation refutes",
+        help="do not refuse a manifest offset that the cross-correlation refutes, nor a"
+        " mocap whose cross-correlation offset does not single out its trial",
     )
     p.add_argument(
         "--max-gap",

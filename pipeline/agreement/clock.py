@@ -20,11 +20,25 @@ Steady walking is periodic, so a mapping shifted by one stride also correlates w
 variability from stride to stride tells them apart. A start or stop seen by the mocap
 tells them apart better. :attr:`Sync.peak` and :attr:`Sync.runner_up` (the best score
 at least 0.3 s away) say how clear the choice was.
+
+:attr:`Sync.runner_up_fit` is that runner-up refined like the peak (offset to 0.5 ms,
+and the rate with ``fit_rate``): a mapping half a stride or more off the best, as good as
+it can be made. It is what another walk of the same leg looks like when matched against
+this mocap: stride against a different stride. :attr:`Sync.distinctness`, the runner-up's
+mismatch ``1 - r`` over the peak's, is large for the trial's own mocap (the peak lines up
+each stride with itself, leaving only noise) and about 1 for another trial's mocap
+(every mapping compares different strides). :func:`pipeline.agreement.match.check_alignment`
+refuses a trial's mocap on it.
+
+A mocap reference with no orientation (a single marker, as the pyshoe Vicon track) has no
+angular rate; when the leg's accelerometer is given, the magnitude of the specific force
+is used instead: the IMU's ``|acc|`` against ``|p'' + g up|`` of the reference point
+(second derivative of its low-passed position), both in m/s^2 and orientation-free.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy import optimize, signal
@@ -36,6 +50,7 @@ from .reference import PlateTrack
 __all__ = ["ClockMap", "Sync", "cross_correlate", "LOWPASS_HZ"]
 
 LOWPASS_HZ = 8.0
+_G_M_S2 = 9.80665
 _MIN_FRACTION = 0.5
 _RUNNER_UP_S = 0.3
 
@@ -84,6 +99,12 @@ class Sync:
         The best correlation of an offset at least 0.3 s away (a stride's shift).
     n_frames:
         Mocap frames inside the IMU recording at the best mapping.
+    runner_up_fit:
+        The runner-up mapping refined like the peak (offset, and rate when fitted): its
+        correlation (NaN when none; see the module).
+    quantity:
+        What was correlated: ``"angular rate"`` (the plate's orientation) or
+        ``"specific force"`` (a reference point without orientation).
     """
 
     offset_s: float
@@ -91,6 +112,16 @@ class Sync:
     peak: float
     runner_up: float
     n_frames: int
+    runner_up_fit: float = float("nan")
+    quantity: str = "angular rate"
+
+    @property
+    def distinctness(self) -> float:
+        """``(1 - runner_up_fit) / (1 - peak)``: how many times better the best mapping
+        fits than the best one half a stride or more away (NaN when there is none)."""
+        if not np.isfinite(self.runner_up_fit):
+            return float("nan")
+        return float((1.0 - self.runner_up_fit) / max(1.0 - self.peak, 1e-12))
 
     @property
     def clear(self) -> bool:
@@ -110,6 +141,21 @@ def _mocap_rate_magnitude(track: PlateTrack) -> np.ndarray:
     for s, e in runs(np.isfinite(w)):
         if e - s >= 10:
             out[s:e] = _lowpass(w[s:e], track.fs_hz)
+    return out
+
+
+def _mocap_specific_force(track: PlateTrack) -> np.ndarray:
+    """``(frames,)`` low-passed ``|p'' + g up|`` of the reference point (m/s^2), NaN gaps."""
+    pos = np.asarray(track.position_m, dtype=np.float64)
+    up = np.zeros(3)
+    up[track.up_axis] = _G_M_S2
+    out = np.full(pos.shape[0], np.nan)
+    dt = 1.0 / track.fs_hz
+    for s, e in runs(np.isfinite(pos).all(axis=1)):
+        if e - s >= 10:
+            p = np.stack([_lowpass(pos[s:e, k], track.fs_hz) for k in range(3)], axis=1)
+            a = np.gradient(np.gradient(p, dt, axis=0), dt, axis=0)
+            out[s + 1 : e - 1] = np.linalg.norm(a + up, axis=1)[1:-1]
     return out
 
 
@@ -142,6 +188,7 @@ def cross_correlate(
     fit_rate: bool = False,
     fixed_offset_s: float | None = None,
     max_rate_error: float = 0.01,
+    acc_m_s2: np.ndarray | None = None,
 ) -> Sync | None:
     """Estimate the mapping by cross-correlating angular-rate magnitudes.
 
@@ -169,6 +216,11 @@ def cross_correlate(
     """
     m = _mocap_rate_magnitude(track)
     ok = np.isfinite(m)
+    quantity, imu_raw = "angular rate", gyr_rad_s
+    if not ok.any() and acc_m_s2 is not None:
+        m = _mocap_specific_force(track)
+        ok = np.isfinite(m)
+        quantity, imu_raw = "specific force", acc_m_s2
     if ok.sum() < 20:
         return None
     t = track.time_s[ok]
@@ -176,11 +228,12 @@ def cross_correlate(
     # thin to at most ~600 frames: the score is smooth at the filter's bandwidth
     step = max(1, int(np.ceil(t.size / 600)))
     t, m = t[::step], m[::step]
-    imu = _lowpass(np.linalg.norm(np.asarray(gyr_rad_s, dtype=np.float64), axis=1), fs_hz)
+    imu = _lowpass(np.linalg.norm(np.asarray(imu_raw, dtype=np.float64), axis=1), fs_hz)
     dur = (imu.size - 1) / fs_hz
     min_frames = max(10, int(_MIN_FRACTION * t.size)) if around_s is None else 10
     if fixed_offset_s is not None:
-        return _fit_rate_only(imu, fs_hz, t, m, float(fixed_offset_s), step, max_rate_error)
+        sync = _fit_rate_only(imu, fs_hz, t, m, float(fixed_offset_s), step, max_rate_error)
+        return None if sync is None else replace(sync, quantity=quantity)
     lo, hi = t[0] - dur, t[-1]
     if around_s is not None and window_s is not None:
         lo, hi = max(lo, around_s - window_s), min(hi, around_s + window_s)
@@ -195,6 +248,29 @@ def cross_correlate(
     best = float(grid[int(np.argmax(r))])
     far = np.abs(grid - best) >= _RUNNER_UP_S
     runner = float(np.max(r[far])) if far.any() and np.isfinite(r[far]).any() else -np.inf
+    best, fs_best = _refine(imu, fs_hz, t, m, best, min_frames, fit_rate)
+    peak, cnt = _score(imu, fs_best, t, m, np.array([best]), min_frames)
+    runner_fit = float("nan")
+    if np.isfinite(runner):
+        second = float(grid[far][int(np.argmax(r[far]))])
+        off2, fs2 = _refine(imu, fs_hz, t, m, second, min_frames, fit_rate)
+        if abs(off2 - best) >= _RUNNER_UP_S:  # the refinement did not slide onto the peak
+            runner_fit = float(_score(imu, fs2, t, m, np.array([off2]), min_frames)[0][0])
+        else:
+            runner_fit = runner
+    return Sync(
+        offset_s=best,
+        fs_hz=fs_best,
+        peak=float(peak[0]),
+        runner_up=runner,
+        n_frames=int(cnt[0]) * step,
+        runner_up_fit=runner_fit,
+        quantity=quantity,
+    )
+
+
+def _refine(imu, fs_hz, t, m, best, min_frames, fit_rate) -> tuple[float, float]:
+    """A grid offset refined to 0.5 ms, then offset and rate by Nelder-Mead (``fit_rate``)."""
     fine = best + np.arange(-15.0, 15.5, 0.5) * 1e-3
     rf, _ = _score(imu, fs_hz, t, m, fine, min_frames)
     best = float(fine[int(np.argmax(rf))])
@@ -221,14 +297,7 @@ def cross_correlate(
         )
         fs_best = float(fs_hz * (1.0 + 1e-3 * res.x[1]))
         best = float(t_mid - (t_mid - best) * fs_hz / fs_best + 1e-3 * res.x[0])
-    peak, cnt = _score(imu, fs_best, t, m, np.array([best]), min_frames)
-    return Sync(
-        offset_s=best,
-        fs_hz=fs_best,
-        peak=float(peak[0]),
-        runner_up=runner,
-        n_frames=int(cnt[0]) * step,
-    )
+    return best, fs_best
 
 
 def _fit_rate_only(imu, fs_hz, t, m, offset, step, max_rate_error) -> Sync | None:

@@ -19,7 +19,7 @@ from ..mounts import MountSettings
 from ..params import LegParams
 from ..study import TrialRun, process_trial
 from ..types import Study, Trial
-from .match import LegMatch, match_leg
+from .match import LegMatch, check_alignment, match_leg
 from .pairing import MATCH_TOLERANCE_S
 from .reference import MAX_GAP_S
 from .stats import agreement_table
@@ -126,6 +126,7 @@ def evaluate_study(
             allow_far_rate=allow_far_rate,
         )
         runs.append(run)
+        legs: dict[str, LegMatch] = {}
         for side, leg in run.legs.items():
             if side not in t.mocap_links:
                 notes.append((t.subject, t.trial, side, "no mocap markers for this leg: skipped"))
@@ -140,8 +141,11 @@ def evaluate_study(
                 check_offset=check_offset,
             )
             matches.append(m)
+            legs[side] = m
             notes += [(t.subject, t.trial, side, x) for x in m.info.notes]
             notes += [(t.subject, t.trial, side, f"runtime: {x}") for x in leg.notes]
+        if check_offset:
+            check_alignment(t, legs)
     if not matches:
         raise InputError(
             "no trial of the study has mocap for any leg; give mocap_path and"

@@ -34,7 +34,9 @@ Checks on the way (:class:`pipeline.errors.InputError`, one line naming file, tr
 leg and the fix): a plate marker with no data in the whole trial; mocap and IMU that
 do not overlap in time; a manifest offset that the cross-correlation clearly refutes
 (off by more than ``OFFSET_CHECK_S``); IMU and reference stride lengths of different
-scale (a median ratio outside 1/10 to 10: the mocap's units are wrong).
+scale (a median ratio outside 1/10 to 10: the mocap's units are wrong). Per trial
+(:func:`check_alignment`, from :func:`match_trial` and the evaluation): an offset found
+by cross-correlation that does not single out this trial's walk (another trial's mocap).
 Partial overlap is not an error: the strides outside are left out, and a note says
 how much of the IMU recording the mocap covers.
 
@@ -75,6 +77,8 @@ __all__ = [
     "OFFSET_MODES",
     "CLOCK_MODES",
     "OFFSET_CHECK_S",
+    "MIN_DISTINCTNESS",
+    "check_alignment",
 ]
 
 OFFSET_MODES = ("manifest", "xcorr")
@@ -82,6 +86,18 @@ CLOCK_MODES = ("auto", "leg", "xcorr")
 #: A manifest offset further than this from a clear cross-correlation estimate is
 #: refused (a tenth of a stride; a lab's synchronisation is good to a frame or two).
 OFFSET_CHECK_S = 0.1
+#: An offset found by cross-correlation is the trial's own only if the best mapping fits
+#: this many times better (mismatch ``1 - r``) than the best mapping half a stride or more
+#: away (:attr:`pipeline.agreement.clock.Sync.distinctness`; the geometric mean over the
+#: legs of a trial that share its mocap, each leg over its quantity's value). The trial's
+#: own mocap lines each stride up with itself, leaving only noise; another trial's compares
+#: different strides at every mapping. Measured on the simulated paper preset (seeds 0-2,
+#: two or three trials, both wearers, every wrong trial of the same wearer): angular rate,
+#: own mocap 5.4 or more, another trial's 3.5 or less (4.3 is their geometric middle); on
+#: the pyshoe Vicon walks (one marker, specific force): own 1.7 or more, another walk's 1.11
+#: or less (1.4). The specific force of one marker is noisier (a second derivative, a lever
+#: arm), which narrows its contrast.
+MIN_DISTINCTNESS = {"angular rate": 4.3, "specific force": 1.4}
 #: IMU and reference stride lengths whose median ratio is outside this band are not
 #: the same quantity: a unit slip is a factor of 10 (cm), 1000 (mm) or 0.3048 (ft)
 #: squared away; a badly processed leg can under-read by half, which is a result to
@@ -254,7 +270,7 @@ def _leg_clock(
             notes.append(
                 "the manifest gives no mocap_offset_s: offset estimated by cross-correlation"
             )
-        sync = cross_correlate(gyr, fs, track, fit_rate=fit_rate)
+        sync = cross_correlate(gyr, fs, track, fit_rate=fit_rate, acc_m_s2=run.recording.acc_m_s2)
         if sync is None:
             raise InputError(
                 f"{ctx}: cannot estimate the IMU-mocap offset: too little of the plate is seen"
@@ -474,11 +490,56 @@ def match_leg(
     )
 
 
+def check_alignment(trial: Trial, matches: dict[str, LegMatch]) -> None:
+    """Refuse a trial whose cross-correlation offsets do not single out its own walk.
+
+    For the legs whose offset came from cross-correlation, the geometric mean of each
+    leg's :attr:`~pipeline.agreement.clock.Sync.distinctness` over its quantity's
+    :data:`MIN_DISTINCTNESS` must be at least 1 (legs without a runner-up are left out).
+
+    Raises
+    ------
+    InputError
+        Naming the mocap file, the trial, the figures and the fix.
+    """
+    legs = {
+        side: m.sync
+        for side, m in matches.items()
+        if m.clock.offset_source == "xcorr"
+        and m.sync is not None
+        and np.isfinite(m.sync.distinctness)
+    }
+    if not legs:
+        return
+    ratio = np.exp(
+        np.mean([np.log(s.distinctness / MIN_DISTINCTNESS[s.quantity]) for s in legs.values()])
+    )
+    if ratio >= 1.0:
+        return
+    src = trial.mocap.source if trial.mocap is not None and trial.mocap.source else "mocap"
+    each = ", ".join(
+        f"{side} {s.distinctness:.2f} (r {s.peak:.3f} vs {s.runner_up_fit:.3f}, {s.quantity},"
+        f" needs {MIN_DISTINCTNESS[s.quantity]:g})"
+        for side, s in legs.items()
+    )
+    raise InputError(
+        f"'{src}' (trial {trial.subject}/{trial.trial}): this mocap does not look like this"
+        " trial's: the IMU-mocap alignment found by cross-correlation fits hardly better than"
+        f" one half a stride or more away ({each});"
+        " check mocap_path in the trial's manifest rows, or give mocap_offset_s there and"
+        " run without --offset xcorr"
+    )
+
+
 def match_trial(trial_run: TrialRun, **kwargs) -> dict[str, LegMatch]:
-    """:func:`match_leg` for every leg of a processed trial that has mocap."""
+    """:func:`match_leg` for every leg of a processed trial that has mocap, then
+    :func:`check_alignment` (unless ``check_offset=False``)."""
     t = trial_run.trial
-    return {
+    out = {
         side: match_leg(t, leg, **kwargs)
         for side, leg in trial_run.legs.items()
         if t.mocap is not None and side in t.mocap_links
     }
+    if kwargs.get("check_offset", True):
+        check_alignment(t, out)
+    return out
