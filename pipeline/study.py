@@ -31,6 +31,8 @@ __all__ = [
     "resolve_rate",
     "process_trial",
     "process_study",
+    "gap_samples",
+    "gaps_over",
     "strides_table",
     "trials_table",
     "read_strides",
@@ -221,7 +223,7 @@ def process_trial(
         fs, source = resolve_rate(rec, params, fs_option)
         if source == "calibration" and not allow_far_rate:
             check_calibrated_rate(rec, fs, calibration)
-        inserted = _long_gaps(rec.rows() < 0, fs) if rec.row_index is not None else None
+        inserted = gap_samples(rec, fs)
         try:
             result = process_leg(
                 rec.acc_m_s2, rec.gyr_rad_s, fs, params, inserted=inserted, ic_feature=ic_feature
@@ -261,6 +263,22 @@ def _long_gaps(inserted: np.ndarray, fs_hz: float) -> np.ndarray:
         if (e - s) / fs_hz > GAP_FLAG_S:
             out[s:e] = True
     return out
+
+
+def gap_samples(rec: LegRecording, fs_hz: float) -> np.ndarray | None:
+    """``(n,)`` bool: the samples a reader filled in gaps longer than :data:`GAP_FLAG_S`
+    (what :func:`process_trial` passes to :func:`pipeline.process.process_leg` as
+    ``inserted``), or ``None`` where the recording has no row index."""
+    return _long_gaps(rec.rows() < 0, fs_hz) if rec.row_index is not None else None
+
+
+def gaps_over(rec: LegRecording, fs_hz: float, limit_s: float) -> list[tuple[int, int]]:
+    """``[(start, end), ...]`` sample ranges of the filled gaps longer than ``limit_s``."""
+    from .stance import runs
+
+    if rec.row_index is None:
+        return []
+    return [(int(a), int(b)) for a, b in runs(rec.rows() < 0) if (b - a) / fs_hz > limit_s]
 
 
 def process_study(study: Study | Iterable[Trial], **kwargs) -> Iterator[TrialRun]:

@@ -547,6 +547,84 @@ def test_long_gap_splits_the_recording(stamped_leg, tmp_path, capsys):
     assert len(got) == len(late) and abs(got - late).max() < 0.03
 
 
+def _stamped_study(sim_manifest: Path, dest: Path, name: str, gap=None) -> Path:
+    """The simulated H01/T01 (both legs) with time stamps at 256 Hz; ``gap``
+    ``(at, n_rows, lost_s)`` drops rows from the left leg as :func:`_with_gap`."""
+    rows = pd.read_csv(sim_manifest, dtype=str, keep_default_na=False)
+    rows = rows[(rows["subject"] == "H01") & (rows["trial"] == "T01")].copy()
+    for i, r in rows.iterrows():
+        data = pd.read_csv(sim_manifest.parent / r["imu_path"])
+        data.insert(0, "time_s", [k / 256.0 for k in range(len(data))])
+        if gap is not None and r["side"] == "left":
+            at, n_rows, lost_s = gap
+            data = data.drop(index=range(at, at + n_rows))
+            data.loc[data.index >= at + n_rows, "time_s"] += lost_s - n_rows / 256.0
+        path = dest / f"{name}_{r['side']}.csv"
+        data.to_csv(path, index=False)
+        rows.loc[i, "imu_path"] = str(path)
+        rows.loc[i, "mocap_path"] = str((sim_manifest.parent / r["mocap_path"]).resolve())
+    out = dest / f"{name}.csv"
+    rows.to_csv(out, index=False)
+    return out
+
+
+@pytest.mark.parametrize(
+    ("n_rows", "lost_s", "what"),
+    [(128, 0.5, "ends the walking bout"), (128, 1000.0, "splits the recording")],
+    ids=["bout", "split"],
+)
+def test_calibrate_refuses_a_gap_that_ends_a_bout(
+    sim_study, tmp_path, capsys, n_rows, lost_s, what
+):
+    """A gap that process honours by ending the bout (over 0.05 s) or splitting the
+    recording (over 3 s) cannot be left out by the twin (one bout per recording):
+    calibrate refuses in one line naming the file, the trial, the gap and the fix."""
+    manifest = _stamped_study(sim_study, tmp_path, "g", gap=(1500, n_rows, lost_s))
+    out = tmp_path / "cal.json"
+    assert main(["calibrate", str(manifest), "--objective", "mocap", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "Traceback" not in err and "g_left.csv' (H01/T01 left): samples 1500-" in err
+    assert f"({n_rows if lost_s < 1 else 256000} samples lost) {what} in process" in err
+    assert "cut the recording at the gap" in err and "--trials" in err
+    assert not out.exists()
+
+
+def test_calibrate_targets_leave_out_the_stride_over_a_gap(sim_study, tmp_path):
+    """A short gap (10 samples, 0.04 s: flagged by process, not a bout's end): the first
+    fit problem of calibrate has no target on the stride over it, says so in its notes,
+    and keeps every other target as it is without the gap (the twin's stride lengths
+    there within 3 cm, the references within 1 mm)."""
+    import numpy as np
+
+    from calib.calibrate import CalibrationSpec, initial_problem
+    from calib.calibrate.structure import hard_lengths
+    from pipeline.io import read_study
+
+    spec = CalibrationSpec({"mocap": 1.0})
+    clean = initial_problem(read_study(_stamped_study(sim_study, tmp_path, "c")).trials, spec)
+    gapped = initial_problem(
+        read_study(_stamped_study(sim_study, tmp_path, "g", gap=(1500, 10, 10 / 256))).trials,
+        spec,
+    )
+    assert any("samples 1500-1510: a gap of 0.0391 s" in n for n in gapped.notes)
+    i = [leg.recording.side for leg in gapped.legs].index("left")
+    s_gap = gapped.runs.results[i].strides
+    s_clean = clean.runs.results[i].strides
+    over = (s_gap.i_start < 1510) & (s_gap.i_end > 1500)
+    assert over.sum() == 1 and "gap" in s_gap.flags[int(np.flatnonzero(over)[0])]
+    t_gap, t_clean = gapped.problem.targets, clean.problem.targets
+    k = int(np.flatnonzero(over)[0])
+    assert not t_gap.ref_mask[i, k] and t_clean.ref_mask[i, k]
+    len_gap = hard_lengths(gapped.batch, gapped.values, gapped.index, "horizontal")[i]
+    len_clean = hard_lengths(clean.batch, clean.values, clean.index, "horizontal")[i]
+    assert s_gap.n == s_clean.n
+    others = np.flatnonzero(~over & np.asarray(t_gap.ref_mask[i, : s_gap.n]))
+    assert others.size >= 2
+    assert np.array_equal(t_clean.ref_mask[i, others], t_gap.ref_mask[i, others])
+    assert np.abs(t_gap.ref_length_m[i, others] - t_clean.ref_length_m[i, others]).max() < 1e-3
+    assert np.abs(len_gap[others] - len_clean[others]).max() < 0.03
+
+
 # ----------------------------------------------------------------------------- calibration
 
 

@@ -13,7 +13,8 @@ from pipeline.constants import DEFAULT_MOUNT
 from pipeline.errors import InputError
 from pipeline.mounts import describe_legs, leg_settings
 from pipeline.params import LegParams
-from pipeline.study import resolve_rate
+from pipeline.process import GAP_BOUT_S, GAP_SPLIT_S
+from pipeline.study import gaps_over, resolve_rate
 from pipeline.types import Trial
 
 from ..fit import Param
@@ -81,11 +82,33 @@ def leg_inputs(trials: tuple[Trial, ...]) -> list[LegInput]:
                     " add a device column to the manifest (device values belong to a device)"
                 )
             fs, source = resolve_rate(rec, LegParams())
+            _refuse_bout_gaps(trial, rec, fs)
             fs_ts = None
             if rec.time_s is not None:
                 fs_ts = fs if source == "timestamps" else None
             out.append(LegInput(trial, rec, fs, source, fs_ts))
     return out
+
+
+def _refuse_bout_gaps(trial: Trial, rec, fs_hz: float) -> None:
+    """Refuse a leg with a gap that ends a walking bout in process: the twin integrates a
+    recording as one bout (one scan, one initial attitude, one gyroscope bias), so it
+    cannot leave a gap out as process does, and integrating through the filled samples
+    spoils the strides after it (a 0.4 s gap: four strides of 0.05-0.16 m)."""
+    gaps = gaps_over(rec, fs_hz, GAP_BOUT_S)
+    if not gaps:
+        return
+    a, b = gaps[0]
+    d = (b - a) / fs_hz
+    what = "splits the recording" if d > GAP_SPLIT_S else "ends the walking bout"
+    more = f" (and {len(gaps) - 1} more)" if len(gaps) > 1 else ""
+    raise InputError(
+        f"'{rec.source or rec.subject}' ({trial.subject}/{trial.trial} {rec.side}): samples"
+        f" {a}-{b}: a gap of {d:.3g} s ({b - a} samples lost){more} {what} in process, and"
+        " calibrate fits each recording as one walking bout, so it cannot leave the gap out;"
+        " cut the recording at the gap into two (a manifest row each, the second with its own"
+        " mocap_offset_s), or leave this trial out of the fit (--trials)"
+    )
 
 
 def leg_params(spec: CalibrationSpec, theta, mount: str = DEFAULT_MOUNT) -> LegParams:

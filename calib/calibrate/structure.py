@@ -17,6 +17,7 @@ import numpy as np
 from pipeline.errors import FitError, InputError
 from pipeline.params import LegParams
 from pipeline.process import LegResult, process_leg
+from pipeline.study import GAP_FLAG_S, gap_samples, gaps_over
 from pipeline.types import Trial
 
 from .._jax import enable_x64, jnp
@@ -66,8 +67,16 @@ def runtime_pass(
     params = tuple(
         leg_params(spec, values[index[i]], leg.recording.mount) for i, leg in enumerate(legs)
     )
+    # the gaps as process sees them: a stride across a gap is flagged and never a target
+    # (the legs reach here only without gaps that end a bout: leg_inputs refuses those)
     results = tuple(
-        process_leg(leg.recording.acc_m_s2, leg.recording.gyr_rad_s, p.fs_effective_hz, p)
+        process_leg(
+            leg.recording.acc_m_s2,
+            leg.recording.gyr_rad_s,
+            p.fs_effective_hz,
+            p,
+            inserted=gap_samples(leg.recording, p.fs_effective_hz),
+        )
         for leg, p in zip(legs, params, strict=True)
     )
     return RuntimePass(np.asarray(values), params, results)
@@ -125,6 +134,22 @@ def parity_max_mm(runs: RuntimePass, lengths_m: list[np.ndarray], length: str) -
     return parity
 
 
+def _gap_notes(legs: list[LegInput], runs: RuntimePass) -> list[str]:
+    """One note per gap that process flags (shorter ones than end a bout: the others are
+    refused by :func:`calib.calibrate.params.leg_inputs`)."""
+    out = []
+    for leg, r in zip(legs, runs.results, strict=True):
+        fs = leg.fs_start_hz
+        for a, b in gaps_over(leg.recording, fs, GAP_FLAG_S):
+            over = int(np.count_nonzero((r.strides.i_start < b) & (r.strides.i_end > a)))
+            out.append(
+                f"{leg.trial.subject}/{leg.trial.trial} {leg.recording.side}: samples {a}-{b}:"
+                f" a gap of {(b - a) / fs:.3g} s ({b - a} samples lost); the {over} stride(s)"
+                " over it are flagged gap, as in process, and are no fit target"
+            )
+    return out
+
+
 @dataclass(frozen=True)
 class Setup:
     """The first fit problem of a study and what it was made of."""
@@ -173,6 +198,7 @@ def initial_problem(
     values = np.array([p.init for p in params])
     n_max = max(leg.recording.n_samples for leg in legs)
     runs = runtime_pass(legs, values, index, spec)
+    notes = [*notes, *_gap_notes(legs, runs)]
     counts = [r.contacts.size for r in runs.results]
     if sum(max(c - 1, 0) for c in counts) < 2:
         raise FitError(
