@@ -461,6 +461,19 @@ def test_units_refused_by_calibrate(sim_study, tmp_path, capsys):
     assert not out.exists()
 
 
+def test_units_refused_by_cohort(sim_study, tmp_path, capsys):
+    """cohort reads each subject's recordings through the same check: every subject's
+    status names the units and the fix, the exit code is 2, the summary still written."""
+    manifest = _relabel(sim_study, tmp_path, 1 / G, 1.0)
+    out = tmp_path / "fits"
+    assert main(["cohort", str(manifest), "--out", str(out), "--quiet"]) == 2
+    cap = capsys.readouterr()
+    assert "1 of 1 subjects not calibrated" in cap.err and "Traceback" not in cap.err
+    assert "values are in g; name the columns acc_*_g" in cap.out
+    summary = pd.read_csv(out / "summary.csv")
+    assert summary["status"].str.startswith("InputError").all()
+
+
 def test_right_units_pass_the_check(sim_study, capsys):
     from pipeline.io import read_study, units_verdict
 
@@ -964,6 +977,37 @@ def test_other_outputs_that_are_folders(sim_study, tmp_path, capsys, command):
     assert main(argv) == 2
     err = capsys.readouterr().err.strip()
     assert f"'{tmp_path}': is a folder" in err and len(err.splitlines()) == 1
+
+
+def test_cluster_recipe_uses_tls_and_the_local_cluster_no_dashboard(
+    cohort_study, tmp_path, monkeypatch
+):
+    """The README's multi-machine recipe runs over TLS (no plain tcp:// scheduler) and
+    says why, its dashboard on the scheduler's machine only; `--workers N` starts its
+    local cluster on 127.0.0.1 without a dashboard."""
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    recipe = readme[readme.index("dask scheduler") - 2000 : readme.index("--scheduler tls://")]
+    assert "Use TLS" in recipe and "runs code on your machines" in recipe
+    assert "--protocol tls" in recipe and "--tls-ca-file" in recipe
+    assert not re.search(r"tcp://\w", readme)  # tcp:// is named only as what not to use
+    assert "--dashboard-address 127.0.0.1:" in recipe
+    import distributed
+
+    seen = {}
+
+    class Stub:
+        def __init__(self, **kwargs):
+            seen.update(kwargs)
+            raise OSError("stub cluster")
+
+    monkeypatch.setattr(distributed, "LocalCluster", Stub)
+    manifest, _, _ = cohort_study
+    argv = ["cohort", str(manifest), "--out", str(tmp_path / "f"), "--workers", "2", "--quiet"]
+    try:
+        main(argv)
+    except OSError:
+        pass
+    assert seen.get("host") == "127.0.0.1" and seen.get("dashboard_address", "x") is None
 
 
 def test_cohort_status_is_class_and_bounded_message():
