@@ -101,7 +101,7 @@ class Sync:
         Mocap frames inside the IMU recording at the best mapping.
     runner_up_fit:
         The runner-up mapping refined like the peak (offset, and rate when fitted): its
-        correlation (NaN when none; see the module).
+        correlation (NaN when none or not asked for; see the module).
     quantity:
         What was correlated: ``"angular rate"`` (the plate's orientation) or
         ``"specific force"`` (a reference point without orientation).
@@ -189,6 +189,7 @@ def cross_correlate(
     fixed_offset_s: float | None = None,
     max_rate_error: float = 0.01,
     acc_m_s2: np.ndarray | None = None,
+    refine_runner_up: bool = False,
 ) -> Sync | None:
     """Estimate the mapping by cross-correlating angular-rate magnitudes.
 
@@ -208,11 +209,17 @@ def cross_correlate(
     fixed_offset_s:
         Keep this offset (e.g. the manifest's) and estimate the rate only, within
         ``max_rate_error`` (relative) of ``fs_hz``.
+    acc_m_s2:
+        ``(n, 3)`` the leg's accelerometer: used (specific-force magnitudes) when the
+        mocap reference has no orientation; without it such a reference gives ``None``.
+    refine_runner_up:
+        Also refine the runner-up like the peak (:attr:`Sync.runner_up_fit`; NaN
+        otherwise).
 
     Returns
     -------
-    Sync, or ``None`` when the mocap has no plate orientation or too few frames overlap
-    at any offset.
+    Sync, or ``None`` when the mocap has no plate orientation (and no ``acc_m_s2``) or
+    too few frames overlap at any offset.
     """
     m = _mocap_rate_magnitude(track)
     ok = np.isfinite(m)
@@ -251,7 +258,7 @@ def cross_correlate(
     best, fs_best = _refine(imu, fs_hz, t, m, best, min_frames, fit_rate)
     peak, cnt = _score(imu, fs_best, t, m, np.array([best]), min_frames)
     runner_fit = float("nan")
-    if np.isfinite(runner):
+    if refine_runner_up and np.isfinite(runner):
         second = float(grid[far][int(np.argmax(r[far]))])
         off2, fs2 = _refine(imu, fs_hz, t, m, second, min_frames, fit_rate)
         if abs(off2 - best) >= _RUNNER_UP_S:  # the refinement did not slide onto the peak

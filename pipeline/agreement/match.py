@@ -270,7 +270,14 @@ def _leg_clock(
             notes.append(
                 "the manifest gives no mocap_offset_s: offset estimated by cross-correlation"
             )
-        sync = cross_correlate(gyr, fs, track, fit_rate=fit_rate, acc_m_s2=run.recording.acc_m_s2)
+        sync = cross_correlate(
+            gyr,
+            fs,
+            track,
+            fit_rate=fit_rate,
+            acc_m_s2=run.recording.acc_m_s2,
+            refine_runner_up=True,
+        )
         if sync is None:
             raise InputError(
                 f"{ctx}: cannot estimate the IMU-mocap offset: too little of the plate is seen"
