@@ -461,6 +461,19 @@ def test_units_refused_by_calibrate(sim_study, tmp_path, capsys):
     assert not out.exists()
 
 
+def test_units_refused_by_cohort(sim_study, tmp_path, capsys):
+    """cohort reads each subject's recordings through the same check: every subject's
+    status names the units and the fix, the exit code is 2, the summary still written."""
+    manifest = _relabel(sim_study, tmp_path, 1 / G, 1.0)
+    out = tmp_path / "fits"
+    assert main(["cohort", str(manifest), "--out", str(out), "--quiet"]) == 2
+    cap = capsys.readouterr()
+    assert "1 of 1 subjects not calibrated" in cap.err and "Traceback" not in cap.err
+    assert "values are in g; name the columns acc_*_g" in cap.out
+    summary = pd.read_csv(out / "summary.csv")
+    assert summary["status"].str.startswith("InputError").all()
+
+
 def test_right_units_pass_the_check(sim_study, capsys):
     from pipeline.io import read_study, units_verdict
 
@@ -545,6 +558,84 @@ def test_long_gap_splits_the_recording(stamped_leg, tmp_path, capsys):
         .to_numpy()
     )
     assert len(got) == len(late) and abs(got - late).max() < 0.03
+
+
+def _stamped_study(sim_manifest: Path, dest: Path, name: str, gap=None) -> Path:
+    """The simulated H01/T01 (both legs) with time stamps at 256 Hz; ``gap``
+    ``(at, n_rows, lost_s)`` drops rows from the left leg as :func:`_with_gap`."""
+    rows = pd.read_csv(sim_manifest, dtype=str, keep_default_na=False)
+    rows = rows[(rows["subject"] == "H01") & (rows["trial"] == "T01")].copy()
+    for i, r in rows.iterrows():
+        data = pd.read_csv(sim_manifest.parent / r["imu_path"])
+        data.insert(0, "time_s", [k / 256.0 for k in range(len(data))])
+        if gap is not None and r["side"] == "left":
+            at, n_rows, lost_s = gap
+            data = data.drop(index=range(at, at + n_rows))
+            data.loc[data.index >= at + n_rows, "time_s"] += lost_s - n_rows / 256.0
+        path = dest / f"{name}_{r['side']}.csv"
+        data.to_csv(path, index=False)
+        rows.loc[i, "imu_path"] = str(path)
+        rows.loc[i, "mocap_path"] = str((sim_manifest.parent / r["mocap_path"]).resolve())
+    out = dest / f"{name}.csv"
+    rows.to_csv(out, index=False)
+    return out
+
+
+@pytest.mark.parametrize(
+    ("n_rows", "lost_s", "what"),
+    [(128, 0.5, "ends the walking bout"), (128, 1000.0, "splits the recording")],
+    ids=["bout", "split"],
+)
+def test_calibrate_refuses_a_gap_that_ends_a_bout(
+    sim_study, tmp_path, capsys, n_rows, lost_s, what
+):
+    """A gap that process honours by ending the bout (over 0.05 s) or splitting the
+    recording (over 3 s) cannot be left out by the twin (one bout per recording):
+    calibrate refuses in one line naming the file, the trial, the gap and the fix."""
+    manifest = _stamped_study(sim_study, tmp_path, "g", gap=(1500, n_rows, lost_s))
+    out = tmp_path / "cal.json"
+    assert main(["calibrate", str(manifest), "--objective", "mocap", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "Traceback" not in err and "g_left.csv' (H01/T01 left): samples 1500-" in err
+    assert f"({n_rows if lost_s < 1 else 256000} samples lost) {what} in process" in err
+    assert "cut the recording at the gap" in err and "--trials" in err
+    assert not out.exists()
+
+
+def test_calibrate_targets_leave_out_the_stride_over_a_gap(sim_study, tmp_path):
+    """A short gap (10 samples, 0.04 s: flagged by process, not a bout's end): the first
+    fit problem of calibrate has no target on the stride over it, says so in its notes,
+    and keeps every other target as it is without the gap (the twin's stride lengths
+    there within 3 cm, the references within 1 mm)."""
+    import numpy as np
+
+    from calib.calibrate import CalibrationSpec, initial_problem
+    from calib.calibrate.structure import hard_lengths
+    from pipeline.io import read_study
+
+    spec = CalibrationSpec({"mocap": 1.0})
+    clean = initial_problem(read_study(_stamped_study(sim_study, tmp_path, "c")).trials, spec)
+    gapped = initial_problem(
+        read_study(_stamped_study(sim_study, tmp_path, "g", gap=(1500, 10, 10 / 256))).trials,
+        spec,
+    )
+    assert any("samples 1500-1510: a gap of 0.0391 s" in n for n in gapped.notes)
+    i = [leg.recording.side for leg in gapped.legs].index("left")
+    s_gap = gapped.runs.results[i].strides
+    s_clean = clean.runs.results[i].strides
+    over = (s_gap.i_start < 1510) & (s_gap.i_end > 1500)
+    assert over.sum() == 1 and "gap" in s_gap.flags[int(np.flatnonzero(over)[0])]
+    t_gap, t_clean = gapped.problem.targets, clean.problem.targets
+    k = int(np.flatnonzero(over)[0])
+    assert not t_gap.ref_mask[i, k] and t_clean.ref_mask[i, k]
+    len_gap = hard_lengths(gapped.batch, gapped.values, gapped.index, "horizontal")[i]
+    len_clean = hard_lengths(clean.batch, clean.values, clean.index, "horizontal")[i]
+    assert s_gap.n == s_clean.n
+    others = np.flatnonzero(~over & np.asarray(t_gap.ref_mask[i, : s_gap.n]))
+    assert others.size >= 2
+    assert np.array_equal(t_clean.ref_mask[i, others], t_gap.ref_mask[i, others])
+    assert np.abs(t_gap.ref_length_m[i, others] - t_clean.ref_length_m[i, others]).max() < 1e-3
+    assert np.abs(len_gap[others] - len_clean[others]).max() < 0.03
 
 
 # ----------------------------------------------------------------------------- calibration
@@ -888,6 +979,37 @@ def test_other_outputs_that_are_folders(sim_study, tmp_path, capsys, command):
     assert f"'{tmp_path}': is a folder" in err and len(err.splitlines()) == 1
 
 
+def test_cluster_recipe_uses_tls_and_the_local_cluster_no_dashboard(
+    cohort_study, tmp_path, monkeypatch
+):
+    """The README's multi-machine recipe runs over TLS (no plain tcp:// scheduler) and
+    says why, its dashboard on the scheduler's machine only; `--workers N` starts its
+    local cluster on 127.0.0.1 without a dashboard."""
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    recipe = readme[readme.index("dask scheduler") - 2000 : readme.index("--scheduler tls://")]
+    assert "Use TLS" in recipe and "runs code on your machines" in recipe
+    assert "--protocol tls" in recipe and "--tls-ca-file" in recipe
+    assert not re.search(r"tcp://\w", readme)  # tcp:// is named only as what not to use
+    assert "--dashboard-address 127.0.0.1:" in recipe
+    import distributed
+
+    seen = {}
+
+    class Stub:
+        def __init__(self, **kwargs):
+            seen.update(kwargs)
+            raise OSError("stub cluster")
+
+    monkeypatch.setattr(distributed, "LocalCluster", Stub)
+    manifest, _, _ = cohort_study
+    argv = ["cohort", str(manifest), "--out", str(tmp_path / "f"), "--workers", "2", "--quiet"]
+    try:
+        main(argv)
+    except OSError:
+        pass
+    assert seen.get("host") == "127.0.0.1" and seen.get("dashboard_address", "x") is None
+
+
 def test_cohort_status_is_class_and_bounded_message():
     from calib.cohort import STATUS_MAX_CHARS, _status
     from pipeline.errors import InputError
@@ -899,3 +1021,111 @@ def test_cohort_status_is_class_and_bounded_message():
     assert s == "InputError: 'a.csv', line 2: bad?[31m cell"
     assert len(_status(InputError("x"), "y" * 5000)) <= STATUS_MAX_CHARS + len("InputError: ")
     assert _status(InputError(""), "") == "InputError"
+
+
+# ----------------------------------------------------------------------------- mocap of another trial
+
+
+def _mocap_swapped(manifest: Path, dest: Path, rows_of, mocap_of: str | None) -> Path:
+    """``manifest``'s rows chosen by ``rows_of(frame)``, paths made absolute, their
+    ``mocap_path`` taken from the same subject's trial ``mocap_of`` (None: their own)."""
+    rows = pd.read_csv(manifest, dtype=str, keep_default_na=False)
+    for col in ("imu_path", "mocap_path"):
+        rows[col] = [str((manifest.parent / p).resolve()) for p in rows[col]]
+    keep = rows[rows_of(rows)].copy()
+    if mocap_of is not None:
+        same = (rows["trial"] == mocap_of) & (rows["subject"] == keep["subject"].iloc[0])
+        by_side = rows[same].set_index("side")["mocap_path"]
+        keep["mocap_path"] = [by_side[s] for s in keep["side"]]
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    keep.to_csv(dest, index=False)
+    return dest
+
+
+@pytest.fixture(scope="module")
+def two_trials(tmp_path_factory) -> Path:
+    """The paper preset with two trials per wearer (the issue's case): its manifest."""
+    out = tmp_path_factory.mktemp("sim2")
+    args = ["simulate", "--preset", "paper", "--trials", "2", "--seed", "0", "--out", str(out)]
+    assert main(args) == 0
+    return out / "manifest.csv"
+
+
+@pytest.mark.parametrize("subject", ["H01", "S01"])
+def test_xcorr_on_another_trials_mocap_refused(two_trials, tmp_path, capsys, subject):
+    """`evaluate --offset xcorr` on the trial's own mocap runs; on the same wearer's other
+    trial (as alike as walks get on the simulator) it is refused in one line naming the
+    mocap file, the trial, the figure and the fix, and writes nothing."""
+
+    def rows_of(r):
+        return (r["subject"] == subject) & (r["trial"] == "T01")
+
+    own = _mocap_swapped(two_trials, tmp_path / "own.csv", rows_of, None)
+    assert main(["evaluate", str(own), "--offset", "xcorr", "--out", str(tmp_path / "ev1")]) == 0
+    capsys.readouterr()
+    other = _mocap_swapped(two_trials, tmp_path / "other.csv", rows_of, "T02")
+    out = tmp_path / "ev2"
+    assert main(["evaluate", str(other), "--offset", "xcorr", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err
+    assert f"{subject}_T02.csv' (trial {subject}/T01): this mocap does not look like" in err
+    assert re.search(r"left \d\.\d\d \(r 0\.\d+ vs 0\.\d+, angular rate, needs 4\.3\)", err)
+    assert "check mocap_path" in err and "mocap_offset_s" in err
+    assert not out.exists()
+
+
+def test_alignment_distinctness_separates_own_and_other_trial(two_trials):
+    """The figure behind the refusal, per trial: the geometric mean over both legs of
+    the distinctness is above MIN_DISTINCTNESS for each trial's own mocap and below it
+    for the same wearer's other trial."""
+    import dataclasses
+
+    import numpy as np
+
+    from pipeline.agreement import match_leg
+    from pipeline.agreement.match import MIN_DISTINCTNESS
+    from pipeline.io import read_study
+    from pipeline.study import process_trial
+
+    trials = {(t.subject, t.trial): t for t in read_study(two_trials).trials}
+    for (subject, trial), t in trials.items():
+        other = trials[(subject, "T02" if trial == "T01" else "T01")]
+        run = process_trial(t)
+        for mocap_of, own in ((t, True), (other, False)):
+            swapped = dataclasses.replace(t, mocap=mocap_of.mocap, mocap_links=mocap_of.mocap_links)
+            q = [
+                match_leg(swapped, leg, offset="xcorr", check_offset=False).sync.distinctness
+                for leg in run.legs.values()
+            ]
+            gm = float(np.exp(np.mean(np.log(q))))
+            limit = MIN_DISTINCTNESS["angular rate"]
+            assert (gm > limit) if own else (gm < limit), (subject, trial, own, q)
+
+
+def test_xcorr_on_another_walks_vicon_refused_pyshoe(tmp_path, capsys):
+    """On the real pyshoe walks (one Vicon marker: specific force), `--offset xcorr`
+    finds the walk's own Vicon (offset within 20 ms of the dataset's 0) and refuses
+    another walk's, in one line."""
+    from conftest import shared_file
+
+    manifest = shared_file("pyshoe-vicon/manifest.csv")
+    walk = "2017-11-22-11-22-03"
+
+    def rows_of(r):
+        return r["trial"] == walk
+
+    own = _mocap_swapped(manifest, tmp_path / "own.csv", rows_of, None)
+    out = tmp_path / "ev1"
+    assert main(["evaluate", str(own), "--offset", "xcorr", "--out", str(out)]) == 0
+    capsys.readouterr()
+    contacts = pd.read_csv(out / "contacts.csv")
+    assert (contacts["offset_source"] == "xcorr").all()
+    assert (contacts["offset_s"].abs() < 0.02).all()
+    other = _mocap_swapped(manifest, tmp_path / "other.csv", rows_of, "2017-11-22-11-36-45")
+    out = tmp_path / "ev2"
+    assert main(["evaluate", str(other), "--offset", "xcorr", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err
+    assert f"(trial pyshoe/{walk}): this mocap does not look like" in err
+    assert "specific force, needs 1.4" in err
+    assert not out.exists()
