@@ -9,6 +9,7 @@ positions continue from where the previous bout ended.
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import numpy as np
@@ -260,6 +261,20 @@ def _cross(v: np.ndarray) -> np.ndarray:
     )
 
 
+@functools.cache
+def _savgol_kernels(window: int) -> tuple[np.ndarray, np.ndarray]:
+    """The quadratic Savitzky-Golay kernels of ``window`` samples: the smoothed value and
+    its first derivative (per sample). ``scipy.signal.savgol_filter(x, window, 2,
+    deriv=d, mode="nearest")`` is ``convolve1d`` of ``x`` with these; they are computed
+    once, not per bout (the coefficients' least-squares fit cost more than the filter)."""
+    from scipy.signal import savgol_coeffs
+
+    smooth, slope = (savgol_coeffs(window, 2, deriv=d) for d in (0, 1))
+    smooth.flags.writeable = False
+    slope.flags.writeable = False
+    return smooth, slope
+
+
 def estimate_pivot_vector(
     q: np.ndarray,
     a_earth_m_s2: np.ndarray,
@@ -279,17 +294,19 @@ def estimate_pivot_vector(
     80 %, three times; four 3x3 normal-equation solves per bout). Returns
     ``(r, samples used)``; ``r`` is ``None`` where fewer than :data:`PIVOT_MIN_SAMPLES` samples qualify.
     """
-    from scipy.signal import savgol_filter
+    from scipy.ndimage import convolve1d
 
     win = max(5, int(round(0.07 * fs_hz)) | 1)
     if gyr_rad_s.shape[0] < win:
         return None, 0
-    w = savgol_filter(gyr_rad_s, win, 2, axis=0, mode="nearest")
+    smooth, slope = _savgol_kernels(win)
+    gyr = np.asarray(gyr_rad_s, dtype=np.float64)
+    w = convolve1d(gyr, smooth, axis=0, mode="nearest")
     rows = np.flatnonzero(stance & (np.einsum("ni,ni->n", w, w) > PIVOT_MIN_RATE_RAD_S**2))
     if rows.size < PIVOT_MIN_SAMPLES:
         return None, int(rows.size)
     w = w[rows]
-    alpha = savgol_filter(gyr_rad_s, win, 2, deriv=1, axis=0, mode="nearest")[rows] * fs_hz
+    alpha = convolve1d(gyr, slope, axis=0, mode="nearest")[rows] * fs_hz
     lin = rotate(conjugate(q[rows]), a_earth_m_s2[rows])
     cw = _cross(w)
     a = _cross(alpha) + cw @ cw
