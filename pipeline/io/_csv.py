@@ -12,6 +12,7 @@ import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -20,6 +21,10 @@ from ..errors import InputError, where
 __all__ = [
     "Table",
     "read_input_bytes",
+    "check_input_file",
+    "scan_input",
+    "InputScan",
+    "fast_file_columns",
     "read_text",
     "read_table",
     "numeric_block",
@@ -44,10 +49,9 @@ def excerpt(text: str, limit: int = 24) -> str:
     return repr(clean + ("..." if len(text) > limit else ""))
 
 
-def read_input_bytes(path: str | os.PathLike, what: str = "recording") -> bytes:
-    """The bytes of an input file, refusing what is not a regular file (a device such as
-    ``/dev/zero``, a pipe, a folder) and files over :data:`MAX_INPUT_BYTES`, so that an
-    endless or huge input is never read into memory."""
+def check_input_file(path: str | os.PathLike, what: str = "recording") -> os.stat_result:
+    """The ``stat`` of an input file, refusing what is not a regular file (a device such
+    as ``/dev/zero``, a pipe, a folder) and files over :data:`MAX_INPUT_BYTES`."""
     import stat
 
     p = Path(path)
@@ -70,6 +74,19 @@ def read_input_bytes(path: str | os.PathLike, what: str = "recording") -> bytes:
             f"'{p}': is {st.st_size / 2**30:.1f} GiB, over the {MAX_INPUT_BYTES / 2**30:.1f} GiB"
             f" read at once; split the {what}, or set GAITCAL_MAX_INPUT_BYTES"
         )
+    return st
+
+
+def _grew(p: Path) -> InputError:
+    return InputError(f"'{p}': grew past {MAX_INPUT_BYTES} bytes while read; name a finished file")
+
+
+def read_input_bytes(path: str | os.PathLike, what: str = "recording") -> bytes:
+    """The bytes of an input file, refusing what is not a regular file (a device such as
+    ``/dev/zero``, a pipe, a folder) and files over :data:`MAX_INPUT_BYTES`, so that an
+    endless or huge input is never read into memory."""
+    p = Path(path)
+    check_input_file(p, what)
     try:
         with open(p, "rb") as fh:
             data = fh.read(MAX_INPUT_BYTES + 1)  # a file that grows while read stays bounded
@@ -78,9 +95,7 @@ def read_input_bytes(path: str | os.PathLike, what: str = "recording") -> bytes:
             f"'{p}': cannot read it ({exc.strerror}); check the path and permissions"
         ) from None
     if len(data) > MAX_INPUT_BYTES:
-        raise InputError(
-            f"'{p}': grew past {MAX_INPUT_BYTES} bytes while read; name a finished file"
-        )
+        raise _grew(p)
     return data
 
 
@@ -339,6 +354,110 @@ def fast_columns(text: str | bytes, n_header: int = 1) -> list[np.ndarray] | Non
             return None
         cols.append(arr)
     return cols
+
+
+class InputScan(NamedTuple):
+    """What :func:`scan_input` found in a file, read once in pieces."""
+
+    first_line: bytes | None
+    """The bytes before the first newline (``None``: no newline in the first MiB)."""
+    n_rows: int
+    """The lines after the first one (a last line without its newline counts)."""
+    plain: bool
+    """No quote character and no carriage return anywhere in the file."""
+
+
+#: Bytes read at a time by :func:`scan_input`, into one buffer used again and again.
+SCAN_CHUNK_BYTES = 1 << 20
+
+
+def scan_input(path: str | os.PathLike, what: str = "recording") -> InputScan:
+    """Count the lines of an input file and look for quotes and carriage returns, with
+    the checks and messages of :func:`read_input_bytes`, without holding the file in
+    memory (one reused buffer of :data:`SCAN_CHUNK_BYTES`).
+
+    A recording of an hour is about 100 MB of text; holding it as one bytes object costs
+    as much memory again as the parsed arrays, and fresh memory is what a long file's
+    reading spends most of its time on.
+    """
+    p = Path(path)
+    check_input_file(p, what)
+    buf = bytearray(SCAN_CHUNK_BYTES)
+    first: bytes | None = None
+    newlines = total = 0
+    plain = True
+    last = b"\n"
+    try:
+        with open(p, "rb", buffering=0) as fh:
+            while (n := fh.readinto(buf)) > 0:
+                if total == 0:
+                    end = buf.find(b"\n", 0, n)
+                    first = bytes(buf[:end]) if end >= 0 else None
+                total += n
+                if total > MAX_INPUT_BYTES:
+                    raise _grew(p)
+                newlines += buf.count(b"\n", 0, n)
+                if plain and (buf.find(b'"', 0, n) >= 0 or buf.find(b"\r", 0, n) >= 0):
+                    plain = False
+                last = buf[n - 1 : n]
+    except OSError as exc:
+        raise InputError(
+            f"'{p}': cannot read it ({exc.strerror}); check the path and permissions"
+        ) from None
+    n_lines = newlines + (0 if last == b"\n" else 1)
+    return InputScan(first, max(n_lines - 1, 0), plain)
+
+
+def fast_file_columns(
+    path: str | os.PathLike, scan: InputScan, groups: list[list[int]]
+) -> list[np.ndarray] | None:
+    """The data cells of a one-header-line numeric file as float64 arrays, or None.
+
+    :func:`fast_columns` for a file on disk, read in record batches straight into the
+    arrays returned: ``groups[k]`` names the columns of the ``k``-th, an
+    ``(n, len(groups[k]))`` C-contiguous array (no intermediate copy of the table is
+    kept). It gives up, returning None, where :func:`fast_columns` does (a cell that is
+    not a number, a missing or non-finite value, blank or ragged rows, quoting), and
+    where the rows read are not the lines that :func:`scan_input` counted (the file
+    changed between the two reads). Data row ``i`` is file line ``2 + i``.
+    """
+    import pyarrow as pa
+    from pyarrow import csv as pacsv
+
+    if not scan.plain or scan.first_line is None or scan.n_rows == 0:
+        return None
+    n_cols = scan.first_line.count(b",") + 1
+    n = scan.n_rows
+    outs = [np.empty((n, len(g))) for g in groups]
+    dest = {c: (k, i) for k, g in enumerate(groups) for i, c in enumerate(g)}
+    at = 0
+    try:
+        reader = pacsv.open_csv(
+            str(path),
+            read_options=pacsv.ReadOptions(skip_rows=1, autogenerate_column_names=True),
+            parse_options=pacsv.ParseOptions(ignore_empty_lines=False),
+            convert_options=pacsv.ConvertOptions(
+                strings_can_be_null=False,
+                column_types={f"f{i}": pa.float64() for i in range(n_cols)},
+            ),
+        )
+        for batch in reader:
+            rows = batch.num_rows
+            if batch.num_columns != n_cols or at + rows > n:
+                return None
+            for j, col in enumerate(batch.columns):
+                if col.null_count or not pa.types.is_float64(col.type):
+                    return None
+                arr = col.to_numpy(zero_copy_only=True)
+                if not np.isfinite(arr).all():
+                    return None
+                if j in dest:
+                    k, i = dest[j]
+                    outs[k][at : at + rows, i] = arr
+            at += rows
+    except (pa.ArrowInvalid, pa.ArrowTypeError, pa.ArrowNotImplementedError, OSError):
+        return None
+    return outs if at == n else None
 
 
 def stack_columns(cols: list[np.ndarray]) -> np.ndarray:

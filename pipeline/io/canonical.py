@@ -13,6 +13,7 @@ from __future__ import annotations
 import os
 import re
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -20,7 +21,15 @@ from .._atomic import atomic_path, check_writable
 from ..errors import InputError, where
 from ..types import LegRecording
 from ._common import ACC_TO_SI, ACC_UNITS, GYR_TO_SI, GYR_UNITS, RawImu, check_unit_option
-from ._csv import Table, fast_columns, numeric_block, read_table, stack_columns
+from ._csv import (
+    Table,
+    fast_columns,
+    fast_file_columns,
+    numeric_block,
+    read_table,
+    scan_input,
+    stack_columns,
+)
 
 __all__ = ["parse_canonical", "write_canonical_imu", "is_canonical_header"]
 
@@ -42,28 +51,43 @@ def _header(path: Path, text: str) -> tuple[str, ...]:
     return tuple(c.strip() for c in first)
 
 
-def parse_canonical_bytes(path: Path, data: bytes) -> RawImu | None:
-    """The fast path on the file's bytes, or None when the careful path must decide.
+def parse_canonical_file(path: Path) -> RawImu | None:
+    """The fast path on the file itself, or None when the careful path must decide.
 
     Used before the text checks of :func:`pipeline.io._csv.read_text`: a file that
     pyarrow reads as a clean numeric table under a canonical header cannot be binary,
-    empty or malformed; anything else returns None and goes the careful way.
+    empty or malformed; anything else returns None and goes the careful way (a header
+    that is not valid too: the careful path names the first problem of the file). The
+    file is scanned once in pieces and parsed straight into the acceleration and rate
+    arrays (:func:`pipeline.io._csv.fast_file_columns`), never held whole in memory.
+
+    Raises
+    ------
+    InputError
+        What :func:`pipeline.io._csv.read_input_bytes` refuses (no such file, not a
+        regular file, too large, unreadable), and a fractional sample counter.
     """
-    end = data.find(b"\n")
-    if end <= 0:
+    scan = scan_input(path)
+    if not scan.first_line:
         return None
     try:
-        head = data[:end].decode("utf-8-sig")
+        head = scan.first_line.decode("utf-8-sig")
     except UnicodeDecodeError:
         return None
     header = _header(path, head)
-    if not is_canonical_header(header):
+    if not is_canonical_header(header) or scan.first_line.count(b",") + 1 != len(header):
         return None
-    fast = fast_columns(data, 1)
-    if fast is None or len(fast) != len(header):
+    try:
+        lay = _layout(path, header)
+    except InputError:
         return None
-    lines = np.arange(2, 2 + fast[0].shape[0], dtype=np.int64)
-    return _parse(path, header, None, fast, lines)
+    groups = [lay.acc, lay.gyr] + [[c] for c in lay.extra]
+    fast = fast_file_columns(path, scan, groups)
+    if fast is None:
+        return None
+    extra = {c: a[:, 0] for c, a in zip(lay.extra, fast[2:], strict=True)}
+    lines = np.arange(2, 2 + scan.n_rows, dtype=np.int64)
+    return _raw(path, lay, fast[0], fast[1], extra.get(lay.time_s), extra.get(lay.sample), lines)
 
 
 def parse_canonical(path: Path, text: str) -> RawImu:
@@ -77,7 +101,23 @@ def parse_canonical(path: Path, text: str) -> RawImu:
     return _parse(path, table.header[0], table, None, table.lines)
 
 
-def _parse(path: Path, header, table: Table | None, fast: list[np.ndarray] | None, lines) -> RawImu:
+class _Layout(NamedTuple):
+    """Where a canonical header puts each quantity (0-based columns) and its units."""
+
+    acc: list[int]
+    gyr: list[int]
+    time_s: int | None
+    sample: int | None
+    acc_unit: str
+    gyr_unit: str
+
+    @property
+    def extra(self) -> list[int]:
+        return [c for c in (self.time_s, self.sample) if c is not None]
+
+
+def _layout(path: Path, header) -> _Layout:
+    """Validate a canonical header, naming the column at fault."""
     seen: dict[str, int] = {}
     for j, name in enumerate(header):
         if name in seen:
@@ -117,18 +157,38 @@ def _parse(path: Path, header, table: Table | None, fast: list[np.ndarray] | Non
                     f"{where(path, 1, f'{kind}_{axis}_{unit}')}: column missing; a canonical IMU file needs"
                     f" {kind}_x, {kind}_y and {kind}_z with a unit suffix"
                 )
-    cols = [positions[("acc", a)] for a in "xyz"] + [positions[("gyr", a)] for a in "xyz"]
-    names = [header[c] for c in cols]
-    extra_cols = [seen[c] for c in ("time_s", "sample") if c in seen]
+    return _Layout(
+        acc=[positions[("acc", a)] for a in "xyz"],
+        gyr=[positions[("gyr", a)] for a in "xyz"],
+        time_s=seen.get("time_s"),
+        sample=seen.get("sample"),
+        acc_unit=units["acc"][0],
+        gyr_unit=units["gyr"][0],
+    )
+
+
+def _parse(path: Path, header, table: Table | None, fast: list[np.ndarray] | None, lines) -> RawImu:
+    lay = _layout(path, header)
+    cols = lay.acc + lay.gyr + lay.extra
     if fast is not None:
-        columns = [fast[c] for c in cols + extra_cols]
+        columns = [fast[c] for c in cols]
     else:
-        block = numeric_block(table, cols + extra_cols, names + [header[c] for c in extra_cols])
+        block = numeric_block(table, cols, [header[c] for c in cols])
         columns = list(block.T)
-    time_s = columns[6 + extra_cols.index(seen["time_s"])] if "time_s" in seen else None
-    counter = None
-    if "sample" in seen:
-        counter = columns[6 + extra_cols.index(seen["sample"])]
+    extra = dict(zip(lay.extra, columns[6:], strict=True))
+    return _raw(
+        path,
+        lay,
+        stack_columns(columns[0:3]),
+        stack_columns(columns[3:6]),
+        extra.get(lay.time_s),
+        extra.get(lay.sample),
+        lines,
+    )
+
+
+def _raw(path: Path, lay: _Layout, acc, gyr, time_s, counter, lines) -> RawImu:
+    if counter is not None:
         frac = counter != np.rint(counter)
         if frac.any():
             i = int(np.argmax(frac))
@@ -139,10 +199,10 @@ def _parse(path: Path, header, table: Table | None, fast: list[np.ndarray] | Non
     return RawImu(
         path=path,
         fmt="canonical",
-        acc=stack_columns(columns[0:3]),
-        gyr=stack_columns(columns[3:6]),
-        acc_unit=units["acc"][0],
-        gyr_unit=units["gyr"][0],
+        acc=acc,
+        gyr=gyr,
+        acc_unit=lay.acc_unit,
+        gyr_unit=lay.gyr_unit,
         unit_source="column names",
         lines=lines,
         time_s=time_s,

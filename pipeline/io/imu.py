@@ -19,8 +19,8 @@ from ..constants import DEFAULT_MOUNT, IMU_FORMATS, MOUNTS, SIDES
 from ..errors import InputError
 from ..types import LegRecording
 from ._common import finish
-from ._csv import excerpt, read_input_bytes, read_text
-from .canonical import is_canonical_header, parse_canonical, parse_canonical_bytes
+from ._csv import excerpt, read_text
+from .canonical import is_canonical_header, parse_canonical, parse_canonical_file
 from .gaitmap import is_gaitmap_header, parse_gaitmap
 from .gaittoolbox import is_gaittoolbox_text, parse_gaittoolbox
 from .ngimu import parse_ngimu
@@ -181,7 +181,7 @@ def read_imu(
     p = Path(path)
     raw = None
     if fmt in (None, "canonical") and sensor is None and p.is_file():
-        raw = parse_canonical_bytes(p, read_input_bytes(p))  # fast path, see its docstring
+        raw = parse_canonical_file(p)  # fast path, see its docstring
         if raw is not None:
             fmt = "canonical"
     if raw is None:
