@@ -34,6 +34,7 @@ __all__ = [
     "SATURATION_ACC_M_S2",
     "SATURATION_GYR_RAD_S",
     "clipped",
+    "quantile_linear",
 ]
 
 #: Sensor ranges of the seed's bracelets (x-OSC: +-16 g, +-2000 deg/s); samples within
@@ -75,7 +76,10 @@ def clipped(
     out = np.zeros(x.shape[0], dtype=bool)
     gap = max(1, int(round(0.1 * fs_hz)))
     scales = np.asarray(full_scales, dtype=np.float64) * unit
-    hi, lo = x.max(axis=0), x.min(axis=0)
+    # per column: numpy's reductions over axis 0 of an (n, 3) array are several times
+    # slower than over its strided columns (the values are the same)
+    hi = np.array([x[:, ax].max() for ax in range(x.shape[1])])
+    lo = np.array([x[:, ax].min() for ax in range(x.shape[1])])
     for ax in range(x.shape[1]):
         for sgn, top in ((1.0, float(hi[ax])), (-1.0, float(-lo[ax]))):
             rel = top / scales - 1.0
@@ -261,6 +265,29 @@ def _cross(v: np.ndarray) -> np.ndarray:
     )
 
 
+def quantile_linear(x: np.ndarray, q: float) -> float:
+    """``np.quantile(x, q)`` (the default ``"linear"`` method) of a 1-D array, the same
+    float, from one partition: numpy's general routine costs several times more on the
+    few thousand values of a bout, four times per bout in the pivot estimate.
+
+    The ``q``-quantile lies at ``(n - 1) q`` between the two order statistics around it,
+    interpolated as numpy's ``_lerp`` does (from the upper one where the fraction is at
+    least 0.5, so that the result is monotonic and exact at the ends).
+    """
+    n = x.shape[0]
+    pos = (n - 1) * q
+    k = int(np.floor(pos))
+    if k + 1 >= n:
+        return float(np.max(x))
+    part = np.partition(x, (k, k + 1, n - 1))
+    if np.isnan(part[-1]):  # partitioned last, as numpy finds them
+        return float("nan")
+    lo, hi = float(part[k]), float(part[k + 1])
+    t = pos - k
+    d = hi - lo
+    return hi - d * (1.0 - t) if t >= 0.5 else lo + d * t
+
+
 @functools.cache
 def _savgol_kernels(window: int) -> tuple[np.ndarray, np.ndarray]:
     """The quadratic Savitzky-Golay kernels of ``window`` samples: the smoothed value and
@@ -324,7 +351,7 @@ def estimate_pivot_vector(
         ok = lam > (PIVOT_RCOND**2) * lam[-1]
         r = vec[:, ok] @ (proj[ok] / lam[ok])
         res = np.sum((a @ r - lin) ** 2, axis=1)
-        keep = (res <= np.quantile(res, PIVOT_TRIM_KEEP)).astype(np.float64)
+        keep = (res <= quantile_linear(res, PIVOT_TRIM_KEEP)).astype(np.float64)
     return r, int(rows.size)
 
 

@@ -2,11 +2,14 @@
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
 
 from pipeline.constants import GRAVITY_M_S2
 from pipeline.mounts import describe_params, mount_params
 from pipeline.params import LegParams
-from pipeline.process import estimate_pivot_vector
+from pipeline.process import estimate_pivot_vector, quantile_linear
 from pipeline.quaternion import rotate
 
 
@@ -87,3 +90,25 @@ def test_twin_takes_the_runtimes_estimated_vector():
     leg = twin_process_leg(data, v, 1e-9, settings_from(p))
     n = rec.acc_m_s2.shape[0]
     assert np.abs(np.asarray(leg.position_m)[:n] - res.position_m).max() < 1e-8
+
+
+@settings(max_examples=400, deadline=None)
+@given(
+    x=hnp.arrays(
+        np.float64,
+        st.integers(1, 300),
+        elements=st.one_of(
+            st.floats(-1e6, 1e6, allow_nan=False),
+            st.sampled_from([0.0, 1.0, 2.5]),  # ties
+        ),
+    ),
+    q=st.one_of(st.floats(0.0, 1.0), st.sampled_from([0.0, 0.1, 0.5, 0.8, 1.0])),
+)
+def test_quantile_linear_is_numpys_quantile(x, q):
+    """The trimmed fit's one-partition quantile gives numpy's float exactly."""
+    assert quantile_linear(x, q) == np.quantile(x, q)
+
+
+def test_quantile_linear_nan_as_numpy():
+    x = np.array([1.0, np.nan, 3.0, 0.5])
+    assert np.isnan(quantile_linear(x, 0.8)) and np.isnan(np.quantile(x, 0.8))
