@@ -115,6 +115,8 @@ class LegRecording:
                 f"{src}: accelerometer has {acc.shape[0]} samples but gyroscope {gyr.shape[0]}"
             )
         for name, arr in (("acceleration", acc), ("angular rate", gyr)):
+            if np.isfinite(arr).all():  # one flat pass; the rows only to name a bad one
+                continue
             bad = ~np.isfinite(arr).all(axis=1)
             if bad.any():
                 i = int(np.argmax(bad))
