@@ -83,7 +83,34 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def small_pages() -> None:
+    """Give numpy's large arrays ordinary memory pages, not transparent huge pages,
+    unless ``NUMPY_MADVISE_HUGEPAGE`` is set (then numpy follows it, as documented).
+
+    numpy asks the kernel for huge pages (``madvise``) for every array of 4 MiB or more.
+    A command runs once over a recording, so nearly every such array lands on fresh
+    memory, and on the virtual machines this project is measured on (Firecracker, with
+    free-page reporting) a fresh huge page costs far more than the 4 KiB pages it
+    replaces: the reading and the whole-recording stages of ``gaitcal process`` on a long
+    file took a multiple of the CPU time with them (``make bench``, section command). No
+    number the commands produce depends on it.
+    """
+    import os
+
+    if "NUMPY_MADVISE_HUGEPAGE" in os.environ:
+        return
+    try:
+        from numpy._core.multiarray import _set_madvise_hugepage
+    except ImportError:  # numpy < 2
+        try:
+            from numpy.core.multiarray import _set_madvise_hugepage
+        except ImportError:
+            return
+    _set_madvise_hugepage(False)
+
+
 def main(argv: list[str] | None = None) -> int:
+    small_pages()
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command is None:
