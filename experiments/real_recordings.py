@@ -982,7 +982,7 @@ def _f(v, fmt="{:.0f}", empty=""):
 
 def format_table(table: pd.DataFrame) -> str:
     head = (
-        f"{'data set':<27} {'recording':<20} {'mount':<5} {'method':<21} {'N imu/ref/match/unm':>19}"
+        f"{'data set':<36} {'recording':<20} {'mount':<5} {'method':<21} {'N imu/ref/match/unm':>19}"
         f" {'flag':>4} {'mean+-SD mm':>13} {'mean+-SD %':>12} {'MAE':>5} {'valid % (N)':>17}"
         f" {'loop':>6}  other"
     )
@@ -1029,7 +1029,7 @@ def format_table(table: pd.DataFrame) -> str:
         if isinstance(note, str) and note:
             other.append(note)
         lines.append(
-            f"{str(r['dataset'])[:27]:<27} {str(r['recording'])[:20]:<20} {str(r['mount']):<5}"
+            f"{str(r['dataset'])[:36]:<36} {str(r['recording'])[:20]:<20} {str(r['mount']):<5}"
             f" {str(r['method'])[:21]:<21} {counts:>19} {_f(r.get('n_flagged'), '{:.0f}'):>4}"
             f" {mm:>13} {pct:>12} {_f(r.get('mae_mm')):>5} {upct:>17}"
             f" {_f(r.get('loop_mm')):>6}  {', '.join(other)}"
@@ -1052,6 +1052,12 @@ def verdicts(table: pd.DataFrame, strides: pd.DataFrame, valid_only: bool = Fals
     s["pct"] = (s["imu_m"] - s["ref_m"]) / s["ref_m"] * 100.0
     if valid_only:
         s = s[_valid(s["stride_flags"].fillna(""))]
+    if "ref_turn_deg" in s:  # the straight strides again, as their own group
+        turn = s["ref_turn_deg"].abs()
+        straight = s[turn.notna() & (turn <= TURN_DEG)].assign(
+            group=lambda d: d["group"] + " straight"
+        )
+        s = pd.concat([s, straight], ignore_index=True)
 
     def score(x: pd.Series) -> tuple[float, float, float]:
         sd = float(x.std(ddof=1)) if x.size > 1 else float("nan")
