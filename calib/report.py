@@ -8,7 +8,7 @@ import pandas as pd
 
 from .calibrate import Calibrated
 
-__all__ = ["fit_table", "print_fit", "agreement_before_after"]
+__all__ = ["fit_table", "print_fit", "agreement_before_after", "print_holdout"]
 
 _UNIT = {"threshold": "m/s^2", "fs": "Hz", "scale": "", "pivot_radius": "m"}
 
@@ -79,3 +79,21 @@ def agreement_before_after(study, calibration, length: str = "horizontal", base=
         print(f"agreement with mocap ({length} stride length), before -> after:")
         print(both.to_string(index=False, float_format=lambda v: f"{v:.1f}"))
     return before, after
+
+
+def print_holdout(check) -> None:
+    """The held-out check (:class:`calib.calibrate.holdout.HoldoutCheck`): per wearer leg,
+    the agreement on the held-out trials before and after, and the verdict."""
+    if check.status == "not checked":
+        print(f"held-out check: could not be checked: {check.reason}")
+        return
+    print(
+        f"held-out check ({len(check.folds)} folds by trial, {check.wall_s:.0f} s): agreement"
+        " with mocap on the held-out trials only, defaults -> the fold's calibration:"
+    )
+    t = check.table()
+    with pd.option_context("display.width", 160):
+        print(t.to_string(index=False, float_format=lambda v: f"{v:.2f}"))
+    for n in check.notes:
+        print(f"  note: {n}")
+    print(f"held-out check: {check.status}" + (f": {check.reason}" if check.reason else ""))

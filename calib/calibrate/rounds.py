@@ -51,7 +51,13 @@ class _AtBound(FitError):
 STRIDE_SE_TOL_PCT = 0.5
 
 
-def calibrate(study: Study | tuple[Trial, ...], spec: CalibrationSpec) -> Calibrated:
+def calibrate(
+    study: Study | tuple[Trial, ...],
+    spec: CalibrationSpec,
+    *,
+    n_buffer: int | None = None,
+    n_contacts: int | None = None,
+) -> Calibrated:
     """Fit a study's calibration values with the JAX twin; see :mod:`calib.calibrate`.
 
     A value the data do not determine (no standard error, or one that moves the mean
@@ -67,6 +73,10 @@ def calibrate(study: Study | tuple[Trial, ...], spec: CalibrationSpec) -> Calibr
     spec:
         The objectives and their weights, the settings and what to fit
         (:class:`~calib.calibrate.CalibrationSpec`, e.g. ``CalibrationSpec({"mocap": 1.0})``).
+    n_buffer, n_contacts:
+        Pad the twin's batch to at least these samples and contacts per leg
+        (:func:`~calib.calibrate.initial_problem`): fits of the same shapes share their
+        compiled functions (the held-out check's folds pad to the fit on all trials).
 
     Returns
     -------
@@ -86,7 +96,7 @@ def calibrate(study: Study | tuple[Trial, ...], spec: CalibrationSpec) -> Calibr
     trials = study.trials if isinstance(study, Study) else tuple(study)
     spec = resolve_settings(spec, trials)  # the one set of settings the legs run with
     spec, prior_note = _with_timestamps_prior(spec, trials)
-    setup = initial_problem(trials, spec)
+    setup = initial_problem(trials, spec, n_buffer=n_buffer, n_contacts=n_contacts)
     if prior_note:
         setup = replace(setup, notes=(*setup.notes, prior_note))
     cal = _fit_annealed(setup, spec)
@@ -97,7 +107,7 @@ def calibrate(study: Study | tuple[Trial, ...], spec: CalibrationSpec) -> Calibr
         if not weak:
             break
         params = tuple(
-            replace(p, free=False, reason=weak[i]) if i in weak else p
+            replace(p, free=False, init=float(setup.priors[i]), reason=weak[i]) if i in weak else p
             for i, p in enumerate(setup.problem.params)
         )
         if not any(p.free for p in params):
@@ -108,7 +118,13 @@ def calibrate(study: Study | tuple[Trial, ...], spec: CalibrationSpec) -> Calibr
                 "objective that determines them (--objective mocap, timestamps)"
             )
         held += [params[i].name for i in sorted(weak)]
-        setup = replace(setup, params=list(params), problem=replace(setup.problem, params=params))
+        values = np.array([p.init for p in params])  # a warm start's value back to its prior
+        setup = replace(
+            setup,
+            params=list(params),
+            values=values,
+            problem=replace(setup.problem, params=params),
+        )
         cal = _fit_annealed(setup, spec)
     effects = stride_effects(cal)
     notes = list(cal.notes)

@@ -76,6 +76,11 @@ class CalibrationSpec:
         Where a recording has time stamps and ``objectives`` does not name
         ``timestamps``, add it (weight 1): the rate then moves off the time stamps' rate
         only as far as their standard error allows.
+    warm_start:
+        ``(name, value)`` pairs (:attr:`calib.fit.Param.name`) that free values start
+        from instead of their priors: a fold of the held-out check
+        (:mod:`calib.calibrate.holdout`) starts from the fit on all trials. A value the
+        fit does not determine is still kept at its prior.
     """
 
     objectives: dict[str, float]
@@ -87,6 +92,7 @@ class CalibrationSpec:
     temperatures: tuple[float, ...] | None = None
     fit_pivot_radius: bool = True
     timestamps_prior: bool = True
+    warm_start: tuple[tuple[str, float], ...] = ()
 
 
 @dataclass(frozen=True)

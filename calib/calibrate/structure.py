@@ -9,7 +9,7 @@ count and the parity check (:func:`parity_max_mm`) are all read from it.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import NamedTuple
 
 import numpy as np
@@ -143,6 +143,10 @@ class Setup:
     """The runtime at ``values``: the structure of ``batch``."""
     segmentation_errors: int
     """Of the targets at ``values`` (:class:`calib.calibrate.targets.FitTargets`)."""
+    priors: np.ndarray
+    """``(P,)`` every parameter's prior (its start without
+    :attr:`~calib.calibrate.CalibrationSpec.warm_start`): where a value not determined
+    is kept."""
 
 
 def initial_problem(
@@ -170,6 +174,9 @@ def initial_problem(
     if not legs:
         raise FitError("the study has no leg recordings to fit")
     params, index, notes = make_params(legs, spec)
+    priors = np.array([p.init for p in params])
+    warm = dict(spec.warm_start)
+    params = [replace(p, init=warm[p.name]) if p.free and p.name in warm else p for p in params]
     values = np.array([p.init for p in params])
     n_max = max(leg.recording.n_samples for leg in legs)
     runs = runtime_pass(legs, values, index, spec)
@@ -201,4 +208,5 @@ def initial_problem(
         problem,
         runs,
         fit_targets.segmentation_errors,
+        priors,
     )

@@ -65,7 +65,26 @@ def configure(p: argparse.ArgumentParser) -> None:
     _options.add_defaults(p)
     _options.add_zupt(p)
     _options.add_edge(p)
-    p.add_argument("--force", action="store_true", help="overwrite an existing --out")
+    hold = p.add_mutually_exclusive_group()
+    hold.add_argument(
+        "--folds",
+        type=int,
+        metavar="K",
+        help="folds of the held-out check (by trial; default: a wearer's number of trials, "
+        "at most 5): each fold is fitted on the other trials and judged by the runtime on "
+        "its own against the mocap",
+    )
+    hold.add_argument(
+        "--no-holdout",
+        action="store_true",
+        help="skip the held-out check (the file then says it was not checked)",
+    )
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="overwrite an existing --out; write the calibration even where the held-out "
+        "check fails (the file then records the failure)",
+    )
 
 
 def load_study(args):
@@ -103,6 +122,7 @@ def run(args) -> int:
     from calib.report import agreement_before_after, print_fit
     from pipeline._atomic import check_writable
     from pipeline.calibration import write_calibration
+    from pipeline.errors import FitError, InputError
 
     objectives = parse_objectives(args.objective)
     out = check_writable(args.out, args.force)
@@ -121,6 +141,8 @@ def run(args) -> int:
     _options.print_settings(
         ((leg.mount, spec.base) for t in study.trials for leg in t.legs), file=sys.stderr
     )
+    if args.folds is not None and args.folds < 2:
+        raise InputError(f"--folds {args.folds}: give 2 or more (or --no-holdout)")
     cal = calibrate(study, spec)
     data = {
         "study": str(args.study),
@@ -133,6 +155,38 @@ def run(args) -> int:
     check_applies(study.trials, calibration, cal.spec.base, out)
     if "mocap" in objectives and any(t.mocap is not None for t in study.trials):
         agreement_before_after(study, calibration, args.length, base=cal.spec.base)
+    check = _holdout(args, study, cal)
+    calibration.provenance["holdout"] = check.to_json()
+    if check.status == "failed":
+        if not args.force:
+            raise FitError(
+                f"'{out}': not written: the held-out check failed: {check.reason}; fit on more"
+                " trials or fewer values (--shared-threshold), or --force to write it anyway"
+                " (the file then records the failure)"
+            )
+        print(
+            f"warning: the held-out check failed ({check.reason}); written with --force,"
+            " and the file records the failure",
+            file=sys.stderr,
+        )
     write_calibration(calibration, out, force=args.force)
     print(f"wrote {out}")
     return 0
+
+
+def _holdout(args, study, cal):
+    """The held-out check (:mod:`calib.calibrate.holdout`), its progress on stderr and its
+    table on stdout."""
+    import sys
+
+    from calib.calibrate.holdout import HoldoutCheck, holdout_check
+    from calib.report import print_holdout
+
+    if args.no_holdout:
+        check = HoldoutCheck("not checked", "--no-holdout: the held-out check was turned off")
+    else:
+        check = holdout_check(
+            study, cal, folds=args.folds, progress=lambda line: print(line, file=sys.stderr)
+        )
+    print_holdout(check)
+    return check
