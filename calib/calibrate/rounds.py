@@ -201,9 +201,13 @@ def _weak(cal: Calibrated, effects) -> dict[int, str]:
 
 def _fit_annealed(setup: Setup, spec: CalibrationSpec) -> Calibrated:
     """The rounds over the default annealing, or the fallback's where the default's
-    result ends at a bound (or ``spec.temperatures``)."""
+    result ends at a bound (or ``spec.temperatures``); from a warm start
+    (:attr:`CalibrationSpec.warm_start`, near a fit's result), at the hardest
+    temperature only and from the warm values only."""
     if spec.temperatures is not None:
         return _fit_rounds(setup, spec, spec.temperatures)
+    if spec.warm_start:  # started at a fit's result: no annealing from soft, one start
+        return _fit_rounds(setup, spec, DEFAULT_TEMPERATURES[-1:])
     try:
         return _fit_rounds(setup, spec, DEFAULT_TEMPERATURES)
     except _AtBound as first:
@@ -232,7 +236,9 @@ def _fit_rounds(su: Setup, spec: CalibrationSpec, temps) -> Calibrated:
     cost_prev = _cost(problem, temps[-1])
     seg_prev = su.segmentation_errors
     for rounds in range(1, spec.max_rounds + 1):
-        fitted = solve(problem, temperatures=temps)
+        fitted = solve(
+            problem, temperatures=temps, **({"threshold_starts": (1.0,)} if spec.warm_start else {})
+        )
         # The structure (contacts, first rest) was fixed at the start values; rebuild it at
         # the fit and accept the step only if the cost on the rebuilt structure is lower,
         # else halve the step (in the fitted parameterisation): a weakly determined

@@ -79,8 +79,10 @@ class CalibrationSpec:
     warm_start:
         ``(name, value)`` pairs (:attr:`calib.fit.Param.name`) that free values start
         from instead of their priors: a fold of the held-out check
-        (:mod:`calib.calibrate.holdout`) starts from the fit on all trials. A value the
-        fit does not determine is still kept at its prior.
+        (:mod:`calib.calibrate.holdout`) starts from the fit on all trials. Such a fit
+        is solved at the hardest temperature only, from these values only (no competing
+        threshold starts, no annealing from soft); a value it does not determine is still
+        kept at its prior.
     """
 
     objectives: dict[str, float]

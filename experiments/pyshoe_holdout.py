@@ -1,0 +1,143 @@
+"""Calibrate on one half of the pyshoe-vicon walks, test on the other (issue 18).
+
+The ten foot walks of ``../shared/data/pyshoe-vicon`` (one shoe sensor, Vicon ``FOOT``)
+are split in two halves in the manifest's order (walks 1-5 and 6-10). For each half,
+``gaitcal calibrate --objective mocap`` is run on it (the foot mount's settings; the time
+stamps' prior is added by default), and the file is applied with ``gaitcal evaluate`` to
+the *other* half; ``gaitcal evaluate`` without a calibration gives the defaults on the same
+walks. Both evaluations are compared on the same strides: the included strides of the two
+``strides.csv`` whose start and end rows agree within ``--match-rows`` rows. Prints, per
+held-out half, the mean and SD of eps (IMU minus Vicon, % of the Vicon stride) with the
+defaults and with the calibration, and whether the issue's goal is met (held-out |mean|
+<= 0.5 %, SD <= 2.5 %, better than the defaults)::
+
+    python experiments/pyshoe_holdout.py [--data ../shared/data] [--out pyshoe-holdout/]
+        [--holdout]
+
+Each calibration runs with ``--no-holdout`` (this script is the held-out check; ``--holdout``
+runs the built-in one as well). A fit that fails prints the command's own message.
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _gaitcal(args: list[str]) -> subprocess.CompletedProcess:
+    exe = Path(sys.executable).with_name("gaitcal")
+    cmd = [str(exe) if exe.exists() else "gaitcal", *args]
+    print("$ gaitcal " + " ".join(args), flush=True)
+    return subprocess.run(cmd, capture_output=True, text=True)
+
+
+def _half_manifest(rows: pd.DataFrame, folder: Path, path: Path) -> Path:
+    """A manifest of ``rows`` with absolute paths and ``mount`` foot."""
+    out = rows.copy()
+    for col in ("imu_path", "mocap_path"):
+        out[col] = [str((folder / p).resolve()) for p in out[col]]
+    out["mount"] = "foot"
+    out.to_csv(path, index=False)
+    return path
+
+
+def _same_strides(before: pd.DataFrame, after: pd.DataFrame, rows: int) -> pd.DataFrame:
+    """Included strides of both tables whose start and end rows agree within ``rows``."""
+    b = before[before["included"].astype(bool)]
+    a = after[after["included"].astype(bool)]
+    out = []
+    for (trial, side), gb in b.groupby(["trial", "side"]):
+        ga = a[(a["trial"] == trial) & (a["side"] == side)]
+        for _, rb in gb.iterrows():
+            d = (ga["i_start"] - rb["i_start"]).abs() + (ga["i_end"] - rb["i_end"]).abs()
+            if len(d) and d.min() <= 2 * rows:
+                ra = ga.loc[d.idxmin()]
+                out.append(
+                    {
+                        "trial": trial,
+                        "ref_m": rb["ref_length_m"],
+                        "eps_pct_defaults": 100 * rb["eps_mm"] / 1e3 / rb["ref_length_m"],
+                        "eps_pct_calibrated": 100 * ra["eps_mm"] / 1e3 / ra["ref_length_m"],
+                    }
+                )
+    return pd.DataFrame(out)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--data", type=Path, default=ROOT.parent / "shared" / "data")
+    ap.add_argument("--out", type=Path, default=Path("pyshoe-holdout"))
+    ap.add_argument("--match-rows", type=int, default=5)
+    ap.add_argument("--holdout", action="store_true", help="run calibrate's own check too")
+    args = ap.parse_args(argv)
+    folder = args.data / "pyshoe-vicon"
+    if not (folder / "manifest.csv").is_file():
+        print(f"{folder}/manifest.csv not found: give --data", file=sys.stderr)
+        return 2
+    manifest = pd.read_csv(folder / "manifest.csv")
+    args.out.mkdir(parents=True, exist_ok=True)
+    n = len(manifest)
+    halves = {"A": manifest.iloc[: n // 2], "B": manifest.iloc[n // 2 :]}
+    paths = {h: _half_manifest(r, folder, args.out / f"half_{h}.csv") for h, r in halves.items()}
+    results = []
+    for fit, test in (("A", "B"), ("B", "A")):
+        cal = args.out / f"cal_{fit}.json"
+        t0 = time.perf_counter()
+        argv_cal = ["calibrate", str(paths[fit]), "--objective", "mocap", "--out", str(cal)]
+        res = _gaitcal([*argv_cal, "--force"] + ([] if args.holdout else ["--no-holdout"]))
+        wall = time.perf_counter() - t0
+        (args.out / f"calibrate_{fit}.log").write_text(res.stdout + res.stderr)
+        print(res.stdout[-4000:])
+        if res.returncode != 0:
+            print(f"calibration on half {fit} failed (exit {res.returncode}, {wall:.0f} s):")
+            print("  " + res.stderr.strip().splitlines()[-1])
+            results.append({"fit": fit, "test": test, "status": res.stderr.strip()[-300:]})
+            continue
+        print(f"calibration on half {fit}: {wall:.0f} s")
+        evs = {}
+        for name, extra in (("defaults", []), ("calibrated", ["--calibration", str(cal)])):
+            d = args.out / f"eval_{test}_{name}_{fit}"
+            r = _gaitcal(["evaluate", str(paths[test]), "--out", str(d), "--force", *extra])
+            if r.returncode != 0:
+                print(r.stderr[-2000:])
+                return 1
+            evs[name] = pd.read_csv(d / "strides.csv")
+        same = _same_strides(evs["defaults"], evs["calibrated"], args.match_rows)
+        row = {"fit": fit, "test": test, "status": "ok", "n_strides": len(same)}
+        for name in ("defaults", "calibrated"):
+            e = same[f"eps_pct_{name}"].to_numpy(float)
+            row[f"mean_pct_{name}"] = float(np.mean(e))
+            row[f"sd_pct_{name}"] = float(np.std(e, ddof=1))
+        results.append(row)
+    table = pd.DataFrame(results)
+    table.to_csv(args.out / "pyshoe_holdout.csv", index=False)
+    print("\nheld-out half: eps = IMU - Vicon, % of the Vicon stride, on the same strides")
+    for r in results:
+        if r["status"] != "ok":
+            print(f"  fit {r['fit']} -> test {r['test']}: no calibration: {r['status']}")
+            continue
+        met = (
+            abs(r["mean_pct_calibrated"]) <= 0.5
+            and r["sd_pct_calibrated"] <= 2.5
+            and abs(r["mean_pct_calibrated"]) <= abs(r["mean_pct_defaults"])
+            and r["sd_pct_calibrated"] <= r["sd_pct_defaults"]
+        )
+        print(
+            f"  fit {r['fit']} -> test {r['test']} ({r['n_strides']} strides): defaults "
+            f"{r['mean_pct_defaults']:+.2f} +- {r['sd_pct_defaults']:.2f} %, calibrated "
+            f"{r['mean_pct_calibrated']:+.2f} +- {r['sd_pct_calibrated']:.2f} %; goal "
+            f"(|mean| <= 0.5, SD <= 2.5, better than defaults) {'met' if met else 'not met'}"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
