@@ -638,3 +638,129 @@ def test_time_stamps_are_a_prior_by_default(sim):
     assert _with_timestamps_prior(off, trials) == (off, "")
     named = CalibrationSpec({"loop": 1.0, "timestamps": 0.5})
     assert _with_timestamps_prior(named, trials) == (named, "")
+
+
+# --- the held-out check (calib.calibrate.holdout) ------------------------------------------
+# The command's fit on all trials is the module's ``mocap_fit`` (patched in), so that each
+# command below costs only its folds: two fits on one trial each, warm-started from it.
+
+
+@pytest.fixture(scope="module")
+def h01_manifest(sim, tmp_path_factory):
+    """The ``sim`` study as files: the manifest's rows of its one wearer (H01)."""
+    import pandas as pd
+
+    from pipeline.sim import write_sim_study
+
+    manifest = write_sim_study(sim[0], tmp_path_factory.mktemp("hold") / "study")
+    rows = pd.read_csv(manifest)
+    rows[rows["subject"] == sim[1].trials[0].subject].to_csv(manifest, index=False)
+    return manifest
+
+
+def _calibrate_cli(monkeypatch, mocap_fit, manifest, out, *extra):
+    import calib.calibrate as C
+
+    monkeypatch.setattr(C, "calibrate", lambda study, spec: mocap_fit)
+    argv = ["calibrate", str(manifest), "--objective", "mocap", "--out", str(out), *extra]
+    return main(argv)
+
+
+def test_holdout_rule_in_closed_form():
+    from calib.calibrate.holdout import judge
+
+    # (n, mean_mm, mean_pct, sd_mm, sd_pct, rms_pct)
+    before = (16, 0.0, 1.0, 0.0, 1.0, np.sqrt(1.0 + 15 / 16))
+    assert judge(before, before) == ("ok", "")
+    # |mean| 1 -> 1.6 %: 2 SE of the difference is 2 sqrt(2/16) = 0.71 %: within the noise
+    assert judge(before, (16, 0.0, 1.6, 0.0, 1.0, np.sqrt(1.6**2 + 15 / 16)))[0] == "ok"
+    verdict, why = judge(before, (16, 0.0, -1.8, 0.0, 1.0, np.sqrt(1.8**2 + 15 / 16)))
+    assert verdict == "worse" and "|mean| 1.00 -> 1.80" in why
+    # the mean unchanged, the spread doubled: the RMS is worse
+    verdict, why = judge(before, (16, 0.0, 1.0, 0.0, 2.5, np.sqrt(1.0 + 2.5**2 * 15 / 16)))
+    assert verdict == "worse" and why.startswith("RMS")
+    assert judge(before, (0,) + (np.nan,) * 5)[0] == "worse"  # no trusted stride after
+    assert judge((1, 0.0, 1.0, np.nan, np.nan, 1.0), before)[0] == "not judged"
+
+
+def test_folds_by_trial_within_each_wearer(sim):
+    from calib.calibrate.holdout import holdout_check, make_folds
+
+    trials = sim[1].trials  # one wearer, two trials with mocap
+    assert make_folds(trials) == [[0], [1]]
+    assert make_folds(trials + trials[:1], folds=2) == [[0, 2], [1]]
+    assert make_folds(trials[:1]) == []
+    no_ref = tuple(replace(t, mocap=None) for t in trials)  # e.g. loop walks
+    check = holdout_check(Study(no_ref), None)
+    assert check.status == "not checked" and "no trial has a per-trial reference" in check.reason
+
+
+@pytest.mark.slow
+def test_holdout_check_passes_and_the_file_records_it(
+    mocap_fit, h01_manifest, tmp_path, capsys, monkeypatch
+):
+    out = tmp_path / "cal.json"
+    assert _calibrate_cli(monkeypatch, mocap_fit, h01_manifest, out) == 0
+    printed = capsys.readouterr()
+    assert "held-out check, fold 2/2" in printed.err  # progress per fold
+    assert "held-out check: passed" in printed.out
+    hold = json.loads(out.read_text())["provenance"]["holdout"]
+    assert hold["status"] == "passed" and len(hold["folds"]) == 2
+    legs = {g["side"]: g for g in hold["legs"]}
+    assert set(legs) == {"left", "right"}
+    for g in legs.values():
+        # the simulated devices' errors (about 1 %) are corrected on trials the fold did
+        # not see; the strides are the runtime's against the mocap, as gaitcal evaluate
+        assert g["before"]["n_strides"] >= 4 and g["after"]["n_strides"] >= 4
+        assert abs(g["before"]["eps_mean_pct"]) > 0.5
+        assert abs(g["after"]["eps_mean_pct"]) < 0.3
+        assert g["verdict"] == "ok"
+    # the exported values are still the fit on all trials
+    cal = to_calibration(mocap_fit, {})
+    for d, e in cal.devices.items():
+        assert json.loads(out.read_text())["devices"][d]["scale"]["value"] == e["scale"].value
+
+
+@pytest.mark.slow
+def test_a_calibration_worse_on_held_out_trials_is_refused(
+    mocap_fit, h01_manifest, tmp_path, capsys, monkeypatch
+):
+    """Each fold's fit forced 4 % long (its scales): worse on its held-out trials beyond
+    their noise: exit 2, one line naming the leg and the figures, no file; with --force
+    the file is written and says that the check failed."""
+    import calib.calibrate.rounds as R
+
+    real = R.calibrate
+
+    def long_fold(study, spec, **kw):
+        cal = real(study, spec, **kw)
+        v = np.array(cal.result.values)
+        v[[p.kind == "scale" for p in cal.params]] *= 1.04
+        return replace(cal, result=replace(cal.result, values=v))
+
+    monkeypatch.setattr(R, "calibrate", long_fold)
+    out = tmp_path / "cal.json"
+    assert _calibrate_cli(monkeypatch, mocap_fit, h01_manifest, out) == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "not written: the held-out check failed: H01 left: held-out mean" in err
+    assert "--force" in err
+    assert not out.exists()
+    assert _calibrate_cli(monkeypatch, mocap_fit, h01_manifest, out, "--force") == 0
+    hold = json.loads(out.read_text())["provenance"]["holdout"]
+    assert hold["status"] == "failed" and "H01 left" in hold["reason"]
+    assert {g["verdict"] for g in hold["legs"]} == {"worse"}
+
+
+@pytest.mark.slow
+def test_a_one_trial_fit_says_it_could_not_be_checked(
+    mocap_fit, h01_manifest, tmp_path, capsys, monkeypatch
+):
+    out = tmp_path / "cal.json"
+    t01 = mocap_fit.legs[0].trial.trial
+    assert _calibrate_cli(monkeypatch, mocap_fit, h01_manifest, out, "--trials", t01) == 0
+    assert "held-out check: could not be checked: one trial" in capsys.readouterr().out
+    hold = json.loads(out.read_text())["provenance"]["holdout"]
+    assert hold["status"] == "not checked" and "one trial" in hold["reason"]
+    out2 = tmp_path / "cal2.json"
+    assert _calibrate_cli(monkeypatch, mocap_fit, h01_manifest, out2, "--folds", "1") == 2
+    assert "--folds 1: give 2 or more" in capsys.readouterr().err
