@@ -348,6 +348,13 @@ def _uncertainty(problem: FitProblem, u, r: np.ndarray, J: np.ndarray):
             "not determined by the data: the objectives' Jacobian has "
             "no independent direction for it"
         )
+    if n <= p:
+        # no residual is left to estimate the noise from (an exact fit, or fewer
+        # residuals than values: the SVD above cannot see the missing directions)
+        for k in range(p):
+            reasons[free_idx[k]] = reasons[free_idx[k]] or (
+                f"not determined by the data: {n} nonzero residual(s) for {p} fitted values"
+            )
     for i in free_idx:
         if reasons[i] is None and np.isfinite(se[i]) and se[i] > 0.25 * abs(values[i]):
             reasons[i] = (

@@ -764,3 +764,23 @@ def test_a_one_trial_fit_says_it_could_not_be_checked(
     out2 = tmp_path / "cal2.json"
     assert _calibrate_cli(monkeypatch, mocap_fit, h01_manifest, out2, "--folds", "1") == 2
     assert "--folds 1: give 2 or more" in capsys.readouterr().err
+
+
+def test_fewer_residuals_than_values_determine_nothing():
+    """An exact fit (pyshoe's half with one mocap stride: 3 values, 1 nonzero residual
+    left) once gave standard errors of 1e-15 and exported all three as fitted."""
+    from calib.fit import FitProblem, Param, _uncertainty
+
+    params = (
+        Param("threshold", "S", "left", 0.5),
+        Param("fs", "D", "left", 200.0, nominal=200.0),
+        Param("scale", "D", "left", 1.0),
+    )
+    problem = FitProblem(params, np.zeros((1, 3), int), None, None, {}, np.zeros(1, int))
+    u = np.zeros(3)
+    _, se, reasons = _uncertainty(problem, u, np.array([1e-14]), np.array([[1.0, 2.0, 0.5]]))
+    assert all(r and "1 nonzero residual(s) for 3 fitted values" in r for r in reasons)
+    r = np.array([0.1, -0.2, 0.05, 0.1, -0.1])
+    J = np.random.default_rng(0).normal(size=(5, 3))
+    _, se, reasons = _uncertainty(problem, u, r, J)
+    assert reasons == (None, None, None) and np.isfinite(se).all()
