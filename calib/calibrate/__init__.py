@@ -53,7 +53,9 @@ Modules, one job each: :mod:`.spec` (what is asked and what comes back, ``--obje
 parsing), :mod:`.params` (which values are fitted and shared), :mod:`.targets` (what the
 objectives compare with), :mod:`.structure` (the runtime pass per leg, the twin's batch,
 the first problem), :mod:`.rounds` (the rounds, fallback and final checks), :mod:`.export`
-(the calibration file).
+(the calibration file), :mod:`.holdout` (the held-out check: k-fold by trial, each fold
+warm-started from the fit on all trials and judged by the runtime on the trials it did not
+see).
 """
 
 from .export import to_calibration
