@@ -291,7 +291,8 @@ def test_nothing_to_fit_is_a_fit_error(first_problem):
 
 @pytest.mark.slow
 def test_padding_to_larger_slots_leaves_the_residuals_unchanged(sim):
-    """A subject padded to a cohort's fixed slots (longer buffer, more contact slots)
+    """A subject padded to a cohort's fixed slots (longer buffer, more contact slots) or a
+    held-out fold to the legs of the fit on all trials (masked copies of its last leg)
     gives the same residuals as at its own shapes, at the start and away from it."""
     from calib.calibrate import initial_problem
     from calib.fit import residual_vector
@@ -299,9 +300,14 @@ def test_padding_to_larger_slots_leaves_the_residuals_unchanged(sim):
     spec = CalibrationSpec({"mocap": 1.0})
     own = initial_problem(sim[1].trials, spec)
     big = initial_problem(
-        sim[1].trials, spec, n_buffer=own.n_buffer + 1024, n_contacts=own.n_contacts + 8
+        sim[1].trials,
+        spec,
+        n_buffer=own.n_buffer + 1024,
+        n_contacts=own.n_contacts + 8,
+        n_legs=len(own.legs) + 3,
     )
     assert big.batch.data.acc_m_s2.shape[1] == own.n_buffer + 1024
+    assert big.batch.data.contacts.shape[0] == big.index.shape[0] == len(own.legs) + 3
     n_free = int(own.problem.free.sum())
     for u in (np.zeros(n_free), np.linspace(-0.3, 0.3, n_free)):
         r0 = residual_vector(own.problem, u, 0.02)

@@ -292,7 +292,11 @@ def holdout_check(
     )
     fold_spec = replace(cal.spec, warm_start=warm)
     data = fitted.problem.batch.data
-    shapes = {"n_buffer": int(data.acc_m_s2.shape[1]), "n_contacts": int(data.contacts.shape[1])}
+    shapes = {
+        "n_buffer": int(data.acc_m_s2.shape[1]),
+        "n_contacts": int(data.contacts.shape[1]),
+        "n_legs": int(data.contacts.shape[0]),
+    }
     names = [f"{t.subject}/{t.trial}" for t in trials]
     held_trials = [trials[i] for f in fold_ix for i in f]
     before_ev = evaluate_study(

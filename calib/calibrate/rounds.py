@@ -30,6 +30,7 @@ from .structure import (
     build,
     hard_lengths,
     initial_problem,
+    pad_legs,
     parity_max_mm,
     runtime_pass,
 )
@@ -57,6 +58,7 @@ def calibrate(
     *,
     n_buffer: int | None = None,
     n_contacts: int | None = None,
+    n_legs: int | None = None,
 ) -> Calibrated:
     """Fit a study's calibration values with the JAX twin; see :mod:`calib.calibrate`.
 
@@ -73,10 +75,11 @@ def calibrate(
     spec:
         The objectives and their weights, the settings and what to fit
         (:class:`~calib.calibrate.CalibrationSpec`, e.g. ``CalibrationSpec({"mocap": 1.0})``).
-    n_buffer, n_contacts:
-        Pad the twin's batch to at least these samples and contacts per leg
-        (:func:`~calib.calibrate.initial_problem`): fits of the same shapes share their
-        compiled functions (the held-out check's folds pad to the fit on all trials).
+    n_buffer, n_contacts, n_legs:
+        Pad the twin's batch to at least these samples and contacts per leg and legs
+        (:func:`~calib.calibrate.initial_problem`; masked, the fit is the same): fits of
+        the same shapes share their compiled functions (the held-out check's folds pad to
+        the fit on all trials).
 
     Returns
     -------
@@ -96,7 +99,7 @@ def calibrate(
     trials = study.trials if isinstance(study, Study) else tuple(study)
     spec = resolve_settings(spec, trials)  # the one set of settings the legs run with
     spec, prior_note = _with_timestamps_prior(spec, trials)
-    setup = initial_problem(trials, spec, n_buffer=n_buffer, n_contacts=n_contacts)
+    setup = initial_problem(trials, spec, n_buffer=n_buffer, n_contacts=n_contacts, n_legs=n_legs)
     if prior_note:
         setup = replace(setup, notes=(*setup.notes, prior_note))
     cal = _fit_annealed(setup, spec)
@@ -257,11 +260,11 @@ def _fit_rounds(su: Setup, spec: CalibrationSpec, temps) -> Calibrated:
             except InputError:
                 continue  # the runtime fails at these values
             try:
-                b_new = build(legs, r_new, su.n_buffer, su.n_contacts)
+                b_new = build(legs, r_new, su.n_buffer, su.n_contacts, su.n_legs)
                 t_new = objective_targets(
                     legs,
                     r_new,
-                    index,
+                    index[: len(legs)],
                     int(b_new.data.stride_mask.shape[1]),
                     spec,
                     su.rate_index,
@@ -269,7 +272,8 @@ def _fit_rounds(su: Setup, spec: CalibrationSpec, temps) -> Calibrated:
                 )
             except FitError:
                 continue
-            p_new = with_init(problem, trial_values, b_new, t_new.targets)
+            _, padded = pad_legs(index[: len(legs)], t_new.targets, su.n_legs)
+            p_new = with_init(problem, trial_values, b_new, padded)
             c_new = _cost(p_new, temps[-1])
             if c_new <= cost_prev * (1 + 1e-9) and t_new.segmentation_errors <= seg_prev:
                 accepted = (trial_values, b_new, p_new, c_new, how, r_new)

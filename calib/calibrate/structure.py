@@ -22,12 +22,14 @@ from pipeline.types import Trial
 from .._jax import enable_x64, jnp
 from ..batch import Batch, LegKey, batch_outputs, build_batch, round_up
 from ..fit import FitProblem, Param
+from ..objectives import Targets
 from .params import leg_inputs, leg_params, make_params, resolve_settings
 from .spec import CalibrationSpec, LegInput
 from .targets import FitTargets, objective_targets
 
 __all__ = [
     "HARD_T",
+    "pad_legs",
     "RuntimePass",
     "runtime_pass",
     "build",
@@ -73,8 +75,15 @@ def runtime_pass(
     return RuntimePass(np.asarray(values), params, results)
 
 
-def build(legs: list[LegInput], runs: RuntimePass, n_buffer: int, n_contacts: int) -> Batch:
-    """The twin's batch with the structure of ``runs`` (its contacts and first rests).
+def build(
+    legs: list[LegInput],
+    runs: RuntimePass,
+    n_buffer: int,
+    n_contacts: int,
+    n_legs: int | None = None,
+) -> Batch:
+    """The twin's batch with the structure of ``runs`` (its contacts and first rests),
+    padded to ``n_legs`` legs with copies of the last (:func:`pad_legs` masks them).
 
     Raises
     ------
@@ -93,10 +102,42 @@ def build(legs: list[LegInput], runs: RuntimePass, n_buffer: int, n_contacts: in
     ]
     try:
         return build_batch(
-            entries, n_buffer=n_buffer, n_contacts=n_contacts, results=list(runs.results)
+            entries,
+            n_buffer=n_buffer,
+            n_contacts=n_contacts,
+            n_slots=n_legs,
+            results=list(runs.results),
         )
     except InputError as exc:
         raise FitError(f"the runtime fails at the fitted values: {exc}") from None
+
+
+def pad_legs(index: np.ndarray, targets: Targets, n_legs: int) -> tuple[np.ndarray, Targets]:
+    """``index`` and ``targets`` of ``L`` legs padded to ``n_legs``: the padding legs
+    (copies of the last, :func:`build`) map to the last leg's values and every target of
+    theirs is masked, so that their residuals are 0 and the fit is the same; a fit of fewer
+    legs then keeps the compiled shapes of a larger one (the held-out check's folds)."""
+    L = index.shape[0]
+    extra = n_legs - L
+    if extra <= 0:
+        return index, targets
+    index = np.concatenate([index, np.repeat(index[-1:], extra, axis=0)])
+
+    def pad(a, rows):
+        a = np.asarray(a)
+        if a.ndim == 0 or a.shape[0] != rows:
+            return a
+        return np.concatenate([a, np.zeros((n_legs - rows, *a.shape[1:]), a.dtype)])
+
+    t = targets._asdict()
+    for name in ("ref_length_m", "ref_mask", "ref_duration_s", "duration_mask"):
+        t[name] = pad(t[name], L)
+    for name in ("loop_mask", "distance_m", "distance_mask"):
+        t[name] = pad(t[name], L)
+    for name in ("pair_left", "pair_right", "pair_mask"):  # max(1, L) pairs
+        a = np.asarray(t[name])
+        t[name] = np.concatenate([a, np.zeros(max(1, n_legs) - a.shape[0], a.dtype)])
+    return index, Targets(**t)
 
 
 def hard_lengths(batch: Batch, values, index, length: str) -> list[np.ndarray]:
@@ -147,6 +188,9 @@ class Setup:
     """``(P,)`` every parameter's prior (its start without
     :attr:`~calib.calibrate.CalibrationSpec.warm_start`): where a value not determined
     is kept."""
+    n_legs: int
+    """Legs of the batch (``len(legs)``, or more: :func:`pad_legs`); ``index`` has as many
+    rows."""
 
 
 def initial_problem(
@@ -155,11 +199,13 @@ def initial_problem(
     *,
     n_buffer: int | None = None,
     n_contacts: int | None = None,
+    n_legs: int | None = None,
 ) -> Setup:
     """The first fit problem of :func:`calib.calibrate.calibrate`: parameters at their
     starts, the twin's structure built by the runtime there, and the objectives' targets.
     ``n_buffer`` and ``n_contacts`` default to the study's own (longest leg, most
-    contacts); larger ones pad with masks (the numbers do not change).
+    contacts); larger ones pad with masks (the numbers do not change), and so does
+    ``n_legs`` (:func:`pad_legs`).
 
     Raises
     ------
@@ -188,13 +234,13 @@ def initial_problem(
     n_buffer = max(round_up(n_max, 512), n_buffer or 0)
     n_contacts = max(round_up(max(counts) + 4, 8), n_contacts or 0)
     rate_index = np.unique(index[:, 1])
-    batch = build(legs, runs, n_buffer, n_contacts)
+    n_legs = max(n_legs or 0, len(legs))
+    batch = build(legs, runs, n_buffer, n_contacts, n_legs)
     fit_targets: FitTargets = objective_targets(
         legs, runs, index, int(batch.data.stride_mask.shape[1]), spec, rate_index
     )
-    problem = FitProblem(
-        tuple(params), index, batch, fit_targets.targets, dict(spec.objectives), rate_index
-    )
+    index, targets = pad_legs(index, fit_targets.targets, n_legs)
+    problem = FitProblem(tuple(params), index, batch, targets, dict(spec.objectives), rate_index)
     return Setup(
         legs,
         params,
@@ -209,4 +255,5 @@ def initial_problem(
         runs,
         fit_targets.segmentation_errors,
         priors,
+        n_legs,
     )
