@@ -681,10 +681,14 @@ def test_holdout_rule_in_closed_form():
     # |mean| 1 -> 1.6 %: 2 SE of the difference is 2 sqrt(2/16) = 0.71 %: within the noise
     assert judge(before, (16, 0.0, 1.6, 0.0, 1.0, np.sqrt(1.6**2 + 15 / 16)))[0] == "ok"
     verdict, why = judge(before, (16, 0.0, -1.8, 0.0, 1.0, np.sqrt(1.8**2 + 15 / 16)))
-    assert verdict == "worse" and "|mean| 1.00 -> 1.80" in why
+    assert verdict == "worse" and "|mean| 1.00 -> 1.80 % (by more than 0.71 %)" in why
     # the mean unchanged, the spread doubled: the RMS is worse
     verdict, why = judge(before, (16, 0.0, 1.0, 0.0, 2.5, np.sqrt(1.0 + 2.5**2 * 15 / 16)))
     assert verdict == "worse" and why.startswith("RMS")
+    # consistent strides (2 SE = 0.1 %): a change within the 0.5 % asked is not worse
+    tight = (6, 0.0, 0.11, 0.0, 0.10, 0.14)
+    assert judge(tight, (6, 0.0, 0.22, 0.0, 0.07, 0.23)) == ("ok", "")
+    assert judge(tight, (6, 0.0, 0.70, 0.0, 0.07, 0.70))[0] == "worse"
     assert judge(before, (0,) + (np.nan,) * 5)[0] == "worse"  # no trusted stride after
     assert judge((1, 0.0, 1.0, np.nan, np.nan, 1.0), before)[0] == "not judged"
 

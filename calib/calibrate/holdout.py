@@ -23,17 +23,19 @@ included strides): *before*, the settings the fit started from (the mount's defa
 recording's rate); *after*, each held-out trial processed with the calibration of the fold
 that did not see it. Per leg, eps = IMU minus mocap, in % of the mocap stride:
 
-- the mean is worse when ``|mean_after| - |mean_before| > 2 sqrt(sd_after^2/n_after +
-  sd_before^2/n_before)``;
-- the RMS is worse when ``rms_after - rms_before > 2 sqrt(rms_after^2/(2 n_after) +
-  rms_before^2/(2 n_before))`` (the standard error of an RMS of ``n`` strides is about
-  ``rms/sqrt(2n)``);
+- the mean is worse when ``|mean_after| - |mean_before|`` exceeds both ``2
+  sqrt(sd_after^2/n_after + sd_before^2/n_before)`` and :data:`MIN_WORSE_PCT` (0.5 %);
+- the RMS is worse when ``rms_after - rms_before`` exceeds both ``2
+  sqrt(rms_after^2/(2 n_after) + rms_before^2/(2 n_before))`` (the standard error of an
+  RMS of ``n`` strides is about ``rms/sqrt(2n)``) and :data:`MIN_WORSE_PCT`;
 - a leg with held-out strides before and none the runtime trusts after is worse.
 
 Two standard errors of the difference, taking before and after as independent samples
 (they are mostly the same strides, so the noise is over- rather than under-stated): a
 calibration is refused only where the held-out strides show it worse beyond what their
-number can tell. A leg with fewer than 2 included strides before is not judged. The check
+number can tell, and by more than the accuracy asked of a calibration (on the simulator's
+consistent strides 2 SE can be 0.1 %: a held-out mean of +0.11 % that became +0.22 % was
+refused before that floor). A leg with fewer than 2 included strides before is not judged. The check
 *fails* where any judged leg is worse; it is *passed* where at least one leg was judged
 and none is worse; else (one trial per wearer, no mocap, every fold's fit failed) it was
 *not checked*, with the reason.
@@ -52,6 +54,7 @@ from pipeline.agreement.stats import agreement
 from pipeline.errors import GaitcalError
 from pipeline.types import Study, Trial
 
+from .rounds import STRIDE_SE_TOL_PCT
 from .spec import Calibrated
 
 __all__ = ["DEFAULT_FOLDS", "HoldoutCheck", "LegCheck", "holdout_check", "make_folds"]
@@ -59,12 +62,18 @@ __all__ = ["DEFAULT_FOLDS", "HoldoutCheck", "LegCheck", "holdout_check", "make_f
 #: Folds at most by default (a wearer's trials beyond it share folds).
 DEFAULT_FOLDS = 5
 
+#: A held-out error that grows by less than this (% of stride) is not worse, however
+#: consistent the strides: the accuracy asked of a calibration
+#: (:data:`calib.calibrate.rounds.STRIDE_SE_TOL_PCT`, held-out |mean| <= 0.5 %).
+MIN_WORSE_PCT = STRIDE_SE_TOL_PCT
+
 #: The rule, as recorded in the file.
 RULE = (
     "per wearer leg, on the held-out strides (eps = IMU - mocap, % of mocap): worse when "
-    "|mean_after| - |mean_before| > 2 sqrt(sd_after^2/n_after + sd_before^2/n_before), or "
-    "rms_after - rms_before > 2 sqrt(rms_after^2/(2 n_after) + rms_before^2/(2 n_before)), "
-    "or no trusted held-out stride after; legs with fewer than 2 strides before are not judged"
+    "|mean_after| - |mean_before| > max(2 sqrt(sd_after^2/n_after + sd_before^2/n_before), "
+    f"{MIN_WORSE_PCT:g}), or rms_after - rms_before > max(2 sqrt(rms_after^2/(2 n_after) + "
+    f"rms_before^2/(2 n_before)), {MIN_WORSE_PCT:g}), or no trusted held-out stride after; "
+    "legs with fewer than 2 strides before are not judged"
 )
 
 
@@ -226,14 +235,12 @@ def judge(before: tuple, after: tuple) -> tuple[str, str]:
     if na < 2:
         return "worse", f"only {na} held-out stride the runtime trusts after the calibration"
     why = []
-    tol_mean = 2.0 * np.sqrt(sa**2 / na + sb**2 / nb)
+    tol_mean = max(2.0 * np.sqrt(sa**2 / na + sb**2 / nb), MIN_WORSE_PCT)
     if abs(ma) - abs(mb) > tol_mean:
-        why.append(
-            f"|mean| {abs(mb):.2f} -> {abs(ma):.2f} % (over {tol_mean:.2f} %, 2 SE of {na} strides)"
-        )
-    tol_rms = 2.0 * np.sqrt(ra**2 / (2 * na) + rb**2 / (2 * nb))
+        why.append(f"|mean| {abs(mb):.2f} -> {abs(ma):.2f} % (by more than {tol_mean:.2f} %)")
+    tol_rms = max(2.0 * np.sqrt(ra**2 / (2 * na) + rb**2 / (2 * nb)), MIN_WORSE_PCT)
     if ra - rb > tol_rms:
-        why.append(f"RMS {rb:.2f} -> {ra:.2f} % (over {tol_rms:.2f} %, 2 SE of {na} strides)")
+        why.append(f"RMS {rb:.2f} -> {ra:.2f} % (by more than {tol_rms:.2f} %)")
     return ("worse", "; ".join(why)) if why else ("ok", "")
 
 
