@@ -99,7 +99,9 @@ def main(argv: list[str] | None = None) -> int:
         if res.returncode != 0:
             print(f"calibration on half {fit} failed (exit {res.returncode}, {wall:.0f} s):")
             print("  " + res.stderr.strip().splitlines()[-1])
-            results.append({"fit": fit, "test": test, "status": res.stderr.strip()[-300:]})
+            results.append(
+                {"fit": fit, "test": test, "status": res.stderr.strip().splitlines()[-1]}
+            )
             continue
         print(f"calibration on half {fit}: {wall:.0f} s")
         evs = {}
@@ -117,6 +119,17 @@ def main(argv: list[str] | None = None) -> int:
             row[f"mean_pct_{name}"] = float(np.mean(e))
             row[f"sd_pct_{name}"] = float(np.std(e, ddof=1))
         results.append(row)
+    for h, path in paths.items():  # what the defaults leave to compare with
+        d = args.out / f"eval_{h}_defaults"
+        r = _gaitcal(["evaluate", str(path), "--out", str(d), "--force"])
+        if r.returncode == 0:
+            st = pd.read_csv(d / "strides.csv")
+            no_events = sum("no gait events" in line for line in r.stderr.splitlines())
+            print(
+                f"half {h}, defaults: {int(st['included'].sum())} of {len(st)} strides included"
+                f" in the agreement; {no_events} of {len(halves[h])} walks without mocap gait"
+                " events"
+            )
     table = pd.DataFrame(results)
     table.to_csv(args.out / "pyshoe_holdout.csv", index=False)
     print("\nheld-out half: eps = IMU - Vicon, % of the Vicon stride, on the same strides")
