@@ -124,7 +124,13 @@ def main(argv: list[str] | None = None) -> int:
         r = _gaitcal(["evaluate", str(path), "--out", str(d), "--force"])
         if r.returncode == 0:
             st = pd.read_csv(d / "strides.csv")
-            no_events = sum("no gait events" in line for line in r.stderr.splitlines())
+            no_events = len(
+                {
+                    line.split()[1]
+                    for line in r.stderr.splitlines()
+                    if "no gait events" in line and line.startswith("note:")
+                }
+            )
             print(
                 f"half {h}, defaults: {int(st['included'].sum())} of {len(st)} strides included"
                 f" in the agreement; {no_events} of {len(halves[h])} walks without mocap gait"
