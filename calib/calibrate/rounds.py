@@ -30,6 +30,7 @@ from .structure import (
     build,
     hard_lengths,
     initial_problem,
+    pad_legs,
     parity_max_mm,
     runtime_pass,
 )
@@ -56,7 +57,14 @@ class _AtBound(FitError):
 STRIDE_SE_TOL_PCT = 0.5
 
 
-def calibrate(study: Study | tuple[Trial, ...], spec: CalibrationSpec) -> Calibrated:
+def calibrate(
+    study: Study | tuple[Trial, ...],
+    spec: CalibrationSpec,
+    *,
+    n_buffer: int | None = None,
+    n_contacts: int | None = None,
+    n_legs: int | None = None,
+) -> Calibrated:
     """Fit a study's calibration values with the JAX twin; see :mod:`calib.calibrate`.
 
     A value the data do not determine (no standard error, or one that moves the mean
@@ -72,6 +80,11 @@ def calibrate(study: Study | tuple[Trial, ...], spec: CalibrationSpec) -> Calibr
     spec:
         The objectives and their weights, the settings and what to fit
         (:class:`~calib.calibrate.CalibrationSpec`, e.g. ``CalibrationSpec({"mocap": 1.0})``).
+    n_buffer, n_contacts, n_legs:
+        Pad the twin's batch to at least these samples and contacts per leg and legs
+        (:func:`~calib.calibrate.initial_problem`; masked, the fit is the same): fits of
+        the same shapes share their compiled functions (the held-out check's folds pad to
+        the fit on all trials).
 
     Returns
     -------
@@ -91,7 +104,7 @@ def calibrate(study: Study | tuple[Trial, ...], spec: CalibrationSpec) -> Calibr
     trials = study.trials if isinstance(study, Study) else tuple(study)
     spec = resolve_settings(spec, trials)  # the one set of settings the legs run with
     spec, prior_note = _with_timestamps_prior(spec, trials)
-    setup = initial_problem(trials, spec)
+    setup = initial_problem(trials, spec, n_buffer=n_buffer, n_contacts=n_contacts, n_legs=n_legs)
     if prior_note:
         setup = replace(setup, notes=(*setup.notes, prior_note))
     cal, setup, held = _fit_holding_thresholds(setup, spec)
@@ -101,7 +114,7 @@ def calibrate(study: Study | tuple[Trial, ...], spec: CalibrationSpec) -> Calibr
         if not weak:
             break
         params = tuple(
-            replace(p, free=False, reason=weak[i]) if i in weak else p
+            replace(p, free=False, init=float(setup.priors[i]), reason=weak[i]) if i in weak else p
             for i, p in enumerate(setup.problem.params)
         )
         if not any(p.free for p in params):
@@ -126,8 +139,13 @@ def calibrate(study: Study | tuple[Trial, ...], spec: CalibrationSpec) -> Calibr
 
 
 def _with_params(setup: Setup, params) -> Setup:
+    """``setup`` with ``params``, each starting at its ``init`` (so a warm start's value
+    of a value now held goes back to its prior)."""
     params = tuple(params)
-    return replace(setup, params=list(params), problem=replace(setup.problem, params=params))
+    values = np.array([p.init for p in params])
+    return replace(
+        setup, params=list(params), values=values, problem=replace(setup.problem, params=params)
+    )
 
 
 def _fit_holding_thresholds(setup: Setup, spec: CalibrationSpec) -> tuple[Calibrated, Setup, list]:
@@ -153,12 +171,14 @@ def _fit_holding_thresholds(setup: Setup, spec: CalibrationSpec) -> tuple[Calibr
             i = e.index
             if e.kind != "threshold" or i is None or not params[i].free:
                 raise
+            prior = float(setup.priors[i])  # the mount's default (a warm start's init is not)
             reason = (
                 f"not determined: the fit ran it to its bound ({e}); kept at the mount's "
-                f"default {params[i].init:.4g} m/s^2"
+                f"default {prior:.4g} m/s^2"
             )
             params = tuple(
-                replace(p, free=False, reason=reason) if k == i else p for k, p in enumerate(params)
+                replace(p, free=False, init=prior, reason=reason) if k == i else p
+                for k, p in enumerate(params)
             )
             if not any(p.free for p in params):
                 raise FitError(
@@ -172,7 +192,7 @@ def _fit_holding_thresholds(setup: Setup, spec: CalibrationSpec) -> tuple[Calibr
                 notes=(
                     *setup.notes,
                     f"{params[i].name} ran to its bound in both annealings: kept at the "
-                    f"mount's default ({params[i].init:.4g} m/s^2), the rest fitted again",
+                    f"mount's default ({prior:.4g} m/s^2), the rest fitted again",
                 ),
             )
             held.append(params[i].name)
@@ -243,9 +263,13 @@ def _weak(cal: Calibrated, effects) -> dict[int, str]:
 
 def _fit_annealed(setup: Setup, spec: CalibrationSpec) -> Calibrated:
     """The rounds over the default annealing, or the fallback's where the default's
-    result ends at a bound (or ``spec.temperatures``)."""
+    result ends at a bound (or ``spec.temperatures``); from a warm start
+    (:attr:`CalibrationSpec.warm_start`, near a fit's result), at the hardest
+    temperature only and from the warm values only."""
     if spec.temperatures is not None:
         return _fit_rounds(setup, spec, spec.temperatures)
+    if spec.warm_start:  # started at a fit's result: no annealing from soft, one start
+        return _fit_rounds(setup, spec, DEFAULT_TEMPERATURES[-1:])
     try:
         return _fit_rounds(setup, spec, DEFAULT_TEMPERATURES)
     except _AtBound as first:
@@ -274,7 +298,9 @@ def _fit_rounds(su: Setup, spec: CalibrationSpec, temps) -> Calibrated:
     cost_prev = _cost(problem, temps[-1])
     seg_prev = su.segmentation_errors
     for rounds in range(1, spec.max_rounds + 1):
-        fitted = solve(problem, temperatures=temps)
+        fitted = solve(
+            problem, temperatures=temps, **({"threshold_starts": (1.0,)} if spec.warm_start else {})
+        )
         # The structure (contacts, first rest) was fixed at the start values; rebuild it at
         # the fit and accept the step only if the cost on the rebuilt structure is lower,
         # else halve the step (in the fitted parameterisation): a weakly determined
@@ -293,11 +319,11 @@ def _fit_rounds(su: Setup, spec: CalibrationSpec, temps) -> Calibrated:
             except InputError:
                 continue  # the runtime fails at these values
             try:
-                b_new = build(legs, r_new, su.n_buffer, su.n_contacts)
+                b_new = build(legs, r_new, su.n_buffer, su.n_contacts, su.n_legs)
                 t_new = objective_targets(
                     legs,
                     r_new,
-                    index,
+                    index[: len(legs)],
                     int(b_new.data.stride_mask.shape[1]),
                     spec,
                     su.rate_index,
@@ -305,7 +331,8 @@ def _fit_rounds(su: Setup, spec: CalibrationSpec, temps) -> Calibrated:
                 )
             except FitError:
                 continue
-            p_new = with_init(problem, trial_values, b_new, t_new.targets)
+            _, padded = pad_legs(index[: len(legs)], t_new.targets, su.n_legs)
+            p_new = with_init(problem, trial_values, b_new, padded)
             c_new = _cost(p_new, temps[-1])
             if c_new <= cost_prev * (1 + 1e-9) and t_new.segmentation_errors <= seg_prev:
                 accepted = (trial_values, b_new, p_new, c_new, how, r_new)
