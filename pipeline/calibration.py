@@ -5,7 +5,10 @@ Schema shipped in ``pipeline/schemas/`` and then for physical sense. Two kinds o
 kept apart because they belong to different things:
 
 - per **device** (an IMU id): ``fs_effective_hz`` and ``scale`` (they follow the
-  bracelet to its next wearer), with the ``side`` it was worn on when fitted;
+  bracelet to its next wearer), with the ``side`` it was worn on when fitted. ``scale``
+  is a stride-length correction: it multiplies positions, and so absorbs the device's
+  accelerometer gain together with the algorithm's own length bias on the wearers it was
+  fitted on (device plus algorithm); it is not the accelerometer's scale factor;
 - per **wearer leg** (subject, then ``left``/``right``): ``stationary_threshold_m_s2``,
   and ``pivot_radius_m`` where the fit determined it (shank, pivot-aware update); plus
   per-side ``defaults`` for wearers the file does not know.

@@ -4,7 +4,10 @@ What is fitted
 --------------
 Device values (effective rate, scale) belong to a device id; stance thresholds to a
 wearer's leg (``subject``, ``side``), or one per subject with ``shared_threshold``.
-Which of them the chosen objectives can determine:
+A device's ``scale`` is the stride-length correction the fit finds for it: it multiplies
+the positions, so it takes up the accelerometer's gain together with the algorithm's
+length bias on the wearers it was fitted on (device plus algorithm), and is not the
+accelerometer's scale factor. Which of them the chosen objectives can determine:
 
 ============ =========== ===================== ===================================
 objective    thresholds  effective rates       scales
