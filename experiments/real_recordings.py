@@ -940,6 +940,17 @@ def _at(values: np.ndarray | None, k: int) -> float:
 TURN_DEG = 30.0
 
 
+def with_straight(strides: pd.DataFrame) -> pd.DataFrame:
+    """``strides`` and, where the reference gives each stride's turn, its straight strides
+    (the foot turns by at most :data:`TURN_DEG`) again as group ``<group> straight``."""
+    if "ref_turn_deg" not in strides:
+        return strides
+    turn = strides["ref_turn_deg"].abs()
+    straight = strides[turn.notna() & (turn <= TURN_DEG)]
+    straight = straight.assign(group=straight["group"] + " straight")
+    return pd.concat([strides, straight], ignore_index=True)
+
+
 def pooled_rows(strides: pd.DataFrame) -> list[dict]:
     """One row per group and method over all its matched strides; where the reference
     gives each stride's turn, a second row (``<group> straight``) over the strides whose
@@ -947,13 +958,7 @@ def pooled_rows(strides: pd.DataFrame) -> list[dict]:
     out = []
     if strides.empty:
         return out
-    groups = [((g, m), x, g) for (g, m), x in strides.groupby(["group", "method"], sort=False)]
-    if "ref_turn_deg" in strides:
-        turn = strides["ref_turn_deg"].abs()
-        straight = strides[turn.notna() & (turn <= TURN_DEG)]
-        for (g, m), x in straight.groupby(["group", "method"], sort=False):
-            groups.append(((g, m), x, f"{g} straight"))
-    for (_, method), g, group in groups:
+    for (group, method), g in with_straight(strides).groupby(["group", "method"], sort=False):
         row = {
             "dataset": group,
             "recording": "ALL",
@@ -1052,12 +1057,7 @@ def verdicts(table: pd.DataFrame, strides: pd.DataFrame, valid_only: bool = Fals
     s["pct"] = (s["imu_m"] - s["ref_m"]) / s["ref_m"] * 100.0
     if valid_only:
         s = s[_valid(s["stride_flags"].fillna(""))]
-    if "ref_turn_deg" in s:  # the straight strides again, as their own group
-        turn = s["ref_turn_deg"].abs()
-        straight = s[turn.notna() & (turn <= TURN_DEG)].assign(
-            group=lambda d: d["group"] + " straight"
-        )
-        s = pd.concat([s, straight], ignore_index=True)
+    s = with_straight(s)
 
     def score(x: pd.Series) -> tuple[float, float, float]:
         sd = float(x.std(ddof=1)) if x.size > 1 else float("nan")
