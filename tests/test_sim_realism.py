@@ -26,10 +26,8 @@ Ranges and where they come from (see also the table in :mod:`pipeline.sim`):
 from __future__ import annotations
 
 import numpy as np
-import pandas as pd
 import pytest
 from conftest import shared_file
-from scipy.signal import find_peaks
 
 from pipeline.constants import GRAVITY_M_S2
 from pipeline.sim import simulate_study
@@ -215,54 +213,122 @@ def test_foot_is_exactly_still_in_foot_flat():
                 assert np.abs(np.linalg.norm(leg.acc_m_s2[sl], axis=1) - G).max() < 1e-9
 
 
-def _real_figures(gyr_dps: np.ndarray, acc_g: np.ndarray, borders) -> dict:
-    gn = np.linalg.norm(gyr_dps, axis=1)
-    an = np.linalg.norm(acc_g, axis=1)
-    return {
-        "peak_dps": float(np.median([gn[a:b].max() for a, b in borders])),
-        "quiet": float(np.median([np.mean(gn[a:b] < 60.0) for a, b in borders])),
-        "acc_peak_g": float(np.median([an[a:b].max() for a, b in borders])),
-    }
+# ---------------------------------------------------------------- against the real ranges
+#
+# The statistics of pipeline.sim.realism on the simulated paper preset (each leg, the
+# median over its six trials) must lie inside the range the real recordings of the same
+# mount in ../shared/data span (experiments/realism.py prints the table). No margin: the
+# real range itself. Where the simulator does not yet reach it the case is an xfail
+# (strict, so it must be lifted once it passes) with the value measured.
+
+
+def _realism_harness():
+    import importlib.util
+    import sys
+
+    from conftest import ROOT
+
+    name = "realism_harness"
+    if name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(name, ROOT / "experiments" / "realism.py")
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules[name] = mod
+        spec.loader.exec_module(mod)
+    return sys.modules[name]
 
 
 @pytest.fixture(scope="module")
-def real_foot():
-    """Figures of the two real foot-worn recordings (skipped when ../shared/data is absent)."""
-    out = {}
-    path = shared_file("gaitmap-healthy/imu_sample_ic_stride.csv")
-    borders = pd.read_csv(shared_file("gaitmap-healthy/stride_borders_sample_ic_stride.csv"))
-    df = pd.read_csv(path, header=[0, 1], index_col=0)  # NilsPod, 102.4 Hz, m/s^2 and deg/s
-    for foot in ("left", "right"):
-        s = df[f"{foot}_sensor"]
-        b = [(r.start, r.end) for r in borders[borders.foot == foot].itertuples()]
-        out[f"gaitmap-{foot}"] = _real_figures(
-            s[["gyr_x", "gyr_y", "gyr_z"]].to_numpy(),
-            s[["acc_x", "acc_y", "acc_z"]].to_numpy() / G,
-            b,
-        )
-    x = pd.read_csv(shared_file("ximu-gait-tracking/straightLine_CalInertialAndMag.csv"))
-    fs = 256
-    x = x.iloc[6 * fs : 26 * fs]  # the span the original script used; deg/s and g
-    g = x.iloc[:, 1:4].to_numpy()
-    peaks, _ = find_peaks(np.linalg.norm(g, axis=1), height=400, distance=int(0.6 * fs))
-    out["ximu"] = _real_figures(
-        g, x.iloc[:, 4:7].to_numpy(), list(zip(peaks[:-1], peaks[1:], strict=True))
-    )
+def real_ranges_by_mount():
+    from conftest import SHARED_DATA
+
+    shared_file("neura-sparse-sample/rawimu/serials.csv")
+    shared_file("pyshoe-vicon/manifest.csv")
+    H = _realism_harness()
+    real, _ = H.real_statistics(SHARED_DATA)
+    return H.ranges_by_mount(real)
+
+
+@pytest.fixture(scope="module")
+def sim_statistics_paper():
+    return _realism_harness().sim_statistics("paper", 0, None)
+
+
+#: (mount, subject, statistic) -> the value measured when the simulator missed the range.
+KNOWN_MISSES: dict[tuple[str, str, str], str] = {
+    ("shank", "H01", "acc_p99_g"): "measured left 4.141, right 3.996, real 1.808-2.457",
+    ("shank", "H01", "heel_strike_g"): "measured left 3.669, right 3.497, real 2.205-2.76",
+    ("shank", "H01", "gyr_max_dps"): "measured left 350.8, right 350.9, real 459.9-508.1",
+    ("shank", "H01", "stance_min_dps"): "measured left 3.431, right 4.072, real 20.42-27.64",
+    ("shank", "H01", "stance_fraction"): "measured left 0.1475, right 0.1421, real 0.238-0.2682",
+    ("shank", "H01", "stance_rate_dps"): "measured left 23.41, right 20.36, real 39.31-45.65",
+    ("shank", "S01", "acc_p99_g"): "measured left 2.782, real 1.808-2.457",
+    ("shank", "S01", "heel_strike_g"): "measured left 3.394, real 2.205-2.76",
+    ("shank", "S01", "gyr_max_dps"): "measured left 272.4, right 170.6, real 459.9-508.1",
+    ("shank", "S01", "gyr_f95_hz"): "measured right 3.5, real 4-8",
+    ("shank", "S01", "stance_min_dps"): "measured left 3.449, right 5.923, real 20.42-27.64",
+    ("shank", "S01", "stance_fraction"): "measured left 0.3162, right 0.3336, real 0.238-0.2682",
+    ("shank", "S01", "stance_rate_dps"): "measured left 19.45, right 15.64, real 39.31-45.65",
+    ("foot", "H01", "stance_min_dps"): "measured left 0.5758, real 0.8115-23.02",
+    ("foot", "H01", "stance_rate_dps"): "measured left 0.8501, right 3.538, real 3.959-93.33",
+    ("foot", "S01", "gyr_max_dps"): "measured right 283.5, real 402.4-1806",
+    ("foot", "S01", "gyr_f95_hz"): "measured left 4.5, right 4, real 5-20",
+    ("foot", "S01", "stance_min_dps"): "measured left 0.5699, real 0.8115-23.02",
+    ("foot", "S01", "stance_rate_dps"): "measured left 0.8792, right 3.54, real 3.959-93.33",
+}
+
+
+def _cases():
+    from pipeline.sim.realism import STATISTICS
+
+    out = []
+    for mount in ("shank", "foot"):
+        for subject in ("H01", "S01"):
+            for key in STATISTICS:
+                miss = KNOWN_MISSES.get((mount, subject, key))
+                marks = [pytest.mark.xfail(strict=True, reason=miss)] if miss else []
+                out.append(
+                    pytest.param(mount, subject, key, marks=marks, id=f"{mount}-{subject}-{key}")
+                )
     return out
 
 
-def test_foot_mount_against_real_foot_recordings(foot, real_foot):
-    """The two real recordings differ from each other by up to 3x (swing peaks 550-1400
-    deg/s, quiet fractions 0.05-0.45); the healthy simulated foot must lie between half
-    the lower and twice the higher of them."""
-    sim = []
-    for side in ("left", "right"):
-        f = figures(foot, "H01", side)
-        sim.append(
-            {"peak_dps": f["swing_dps"], "quiet": f["quiet"], "acc_peak_g": f["stride_acc_g"]}
-        )
-    for key in ("peak_dps", "quiet", "acc_peak_g"):
-        real = [r[key] for r in real_foot.values()]
-        lo, hi = 0.5 * min(real), 2.0 * max(real)
-        for s in sim:
-            assert lo <= s[key] <= hi, (key, s[key], real)
+@pytest.mark.parametrize(("mount", "subject", "statistic"), _cases())
+def test_simulated_statistic_inside_the_real_range(
+    mount, subject, statistic, real_ranges_by_mount, sim_statistics_paper
+):
+    rr = real_ranges_by_mount[mount][statistic]
+    sim = sim_statistics_paper
+    part = sim[(sim["mount"] == mount) & (sim["subject"] == subject)]
+    assert len(part) == 2
+    misses = [
+        f"{r.side} {getattr(r, statistic):.4g}"
+        for r in part.itertuples()
+        if not rr.contains(getattr(r, statistic))
+    ]
+    assert not misses, f"{mount} {subject} {statistic}: {misses}, real {rr.low:.4g}-{rr.high:.4g}"
+
+
+def test_realism_statistics_see_stillness_defects_and_impacts():
+    """The statistics measure what they name: on a synthetic walk (1 Hz strides, a still
+    stance, a 5 g spike per stride, a duplicated row and a gap in the report)."""
+    from pipeline.sim.realism import leg_statistics
+    from pipeline.types import LegRecording, ReadReport
+
+    fs = 100.0
+    t = np.arange(0, 20, 1 / fs)
+    phase = t % 1.0
+    swing = (phase > 0.6) & (phase < 0.9)
+    rate = np.where(swing, np.sin(np.pi * (phase - 0.6) / 0.3) * 8.0, 0.0)
+    gyr = np.zeros((t.size, 3))
+    gyr[:, 1] = rate
+    acc = np.tile([0.0, 0.0, G], (t.size, 1))
+    acc[swing, 0] = 8.0 * np.sin(2 * np.pi * (phase[swing] - 0.6) / 0.3)
+    hits = np.flatnonzero(np.diff(np.floor(t - 0.9)) > 0) + 1
+    acc[hits, 2] += 4.0 * G
+    rep = ReadReport(n_rows=t.size + 1, n_duplicates_removed=1, gaps=((50, 2),))
+    s = leg_statistics(LegRecording(acc, gyr, fs, report=rep))
+    assert s["stance_min_dps"] == 0.0
+    assert s["gyr_max_dps"] == pytest.approx(np.degrees(8.0), rel=1e-3)
+    assert s["heel_strike_g"] == pytest.approx(5.0, rel=1e-6)
+    assert 0.5 < s["stance_fraction"] < 0.72  # still 70 % of each stride
+    assert s["defects_per_10k"] == pytest.approx(1e4 * 3 / (t.size + 1))

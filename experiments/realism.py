@@ -1,0 +1,173 @@
+"""How real does the simulator look? Its statistics beside every real recording's.
+
+For the simulated shank and foot (preset ``paper`` by default: the healthy H01 and the
+hemiparetic S01, each leg; the median over its trials) and for every real recording in
+``../shared/data`` of the same mount (shank: ``neura-sparse-sample`` ``LowLeg`` and
+``LowLeg2``; foot: ``pyshoe-vicon``, ``gaitmap-healthy``, ``gaitmap-ms``,
+``xio-gait-tracking``, ``ximu``, the ``neura`` feet; read by
+``experiments/real_recordings.py``'s loaders), the statistics of
+:mod:`pipeline.sim.realism`, and pass or fail against the range the real recordings of
+that mount span. The stream defects are a device's, not a mount's: their range is over
+every real recording::
+
+    python experiments/realism.py [--preset paper|cohort] [--seed 0] [--subjects N]
+        [--data ../shared/data] [--out realism.csv]
+
+Exit status 0 whatever passes (it is a report); the table says which statistics fail.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from pipeline.sim import simulate_study  # noqa: E402
+from pipeline.sim.realism import STATISTICS, RealRange, leg_statistics, real_ranges  # noqa: E402
+
+#: Statistics whose real range is taken over every recording, whatever its mount.
+DEVICE_STATISTICS = ("defects_per_10k",)
+
+
+def _real_recordings_module():
+    name = "real_recordings_harness"
+    if name in sys.modules:
+        return sys.modules[name]
+    spec = importlib.util.spec_from_file_location(name, ROOT / "experiments" / "real_recordings.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def real_statistics(data: Path) -> tuple[pd.DataFrame, list[str]]:
+    """One row per real leg recording: ``mount``, ``recording`` and the statistics."""
+    R = _real_recordings_module()
+    cases, missing = R.load_cases(data, neura="raw", log=lambda *a: None)
+    rows = []
+    for c in cases:
+        rec = c.rec
+        if c.window_s is not None:  # the span the recording's own script used
+            fs = rec.fs_nominal_hz
+            a, b = (int(t * fs) for t in c.window_s)
+            rec = replace(
+                rec,
+                acc_m_s2=rec.acc_m_s2[a:b],
+                gyr_rad_s=rec.gyr_rad_s[a:b],
+                time_s=None,
+                row_index=None,
+            )
+        rows.append({"mount": c.mount, "recording": c.key, **leg_statistics(rec)})
+    return pd.DataFrame(rows), missing
+
+
+def sim_statistics(preset: str, seed: int, n_subjects: int | None) -> pd.DataFrame:
+    """One row per simulated mount, subject and leg: the median over its trials."""
+    rows = []
+    for mount in ("shank", "foot"):
+        sim = simulate_study(preset, seed=seed, mount=mount, n_subjects=n_subjects)
+        for st in sim.trials:
+            for side in ("left", "right"):
+                rec = st.trial.leg(side)
+                rows.append(
+                    {
+                        "mount": mount,
+                        "subject": st.trial.subject,
+                        "side": side,
+                        **leg_statistics(rec, rec.fs_nominal_hz),
+                    }
+                )
+    df = pd.DataFrame(rows)
+    return df.groupby(["mount", "subject", "side"], as_index=False)[list(STATISTICS)].median()
+
+
+def ranges_by_mount(real: pd.DataFrame) -> dict[str, dict[str, RealRange]]:
+    """Per mount, per statistic, the real range (device statistics over every recording)."""
+    every = real_ranges(real.to_dict("records"))
+    out = {}
+    for mount, part in real.groupby("mount"):
+        r = real_ranges(part.to_dict("records"))
+        for key in DEVICE_STATISTICS:
+            if key in every:
+                r[key] = every[key]
+        out[str(mount)] = r
+    return out
+
+
+def verdict_table(sim: pd.DataFrame, ranges: dict[str, dict[str, RealRange]]) -> pd.DataFrame:
+    """Long table: one row per simulated leg and statistic, its real range, ``ok`` inside it."""
+    rows = []
+    for rec in sim.to_dict("records"):
+        for key in STATISTICS:
+            rr = ranges.get(rec["mount"], {}).get(key)
+            v = float(rec[key])
+            rows.append(
+                {
+                    "mount": rec["mount"],
+                    "subject": rec["subject"],
+                    "side": rec["side"],
+                    "statistic": key,
+                    "sim": v,
+                    "real_low": np.nan if rr is None else rr.low,
+                    "real_high": np.nan if rr is None else rr.high,
+                    "n_real": 0 if rr is None else rr.n,
+                    "ok": rr is not None and rr.contains(v),
+                }
+            )
+    return pd.DataFrame(rows)
+
+
+def format_report(real: pd.DataFrame, table: pd.DataFrame) -> str:
+    lines = ["Real recordings:", real.round(3).to_string(index=False), ""]
+    for mount, part in table.groupby("mount", sort=False):
+        lines.append(f"Simulated {mount} against the real {mount} range:")
+        wide = []
+        for key, g in part.groupby("statistic", sort=False):
+            row = {
+                "statistic": f"{key} ({STATISTICS[key][0]})",
+                "real": f"{g.real_low.iloc[0]:.3g}-{g.real_high.iloc[0]:.3g} (n={g.n_real.iloc[0]})",
+            }
+            for r in g.itertuples():
+                row[f"{r.subject} {r.side[0]}"] = f"{r.sim:.3g} {'ok' if r.ok else 'FAIL'}"
+            wide.append(row)
+        lines.append(pd.DataFrame(wide).to_string(index=False))
+        n_fail = int((~part["ok"]).sum())
+        lines.append(f"  {len(part) - n_fail} of {len(part)} inside the real range")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--preset", default="paper", choices=("paper", "cohort"))
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--subjects", type=int, default=None)
+    ap.add_argument("--data", type=Path, default=ROOT.parent / "shared" / "data")
+    ap.add_argument("--out", type=Path, default=None)
+    args = ap.parse_args(argv)
+    real, missing = real_statistics(args.data)
+    for m in missing:
+        print(f"missing: {m}")
+    if real.empty:
+        print("no real recordings: nothing to compare with")
+        return 0
+    sim = sim_statistics(args.preset, args.seed, args.subjects)
+    table = verdict_table(sim, ranges_by_mount(real))
+    print(format_report(real, table))
+    if args.out is not None:
+        table.to_csv(args.out, index=False)
+        real.to_csv(args.out.with_name(args.out.stem + "_real.csv"), index=False)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
