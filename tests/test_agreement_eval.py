@@ -166,14 +166,78 @@ def test_truth_file_statistics_equal_the_mocaps_read_from_files(sim, tmp_path):
     assert abs(a.eps_mean_pct - b.eps_mean_pct) < 0.1
 
 
-def test_reference_is_the_true_plate_displacement_at_the_imu_contacts(perfect):
-    imu, ref, true = _pooled(perfect)
-    assert imu.size >= 15
-    assert np.abs(ref - true).max() < 0.002
-    # a perfect IMU agrees with the mocap to the marker noise
-    a = agreement(imu, ref)
-    assert abs(a.eps_mean_mm) < 1.0 and a.eps_sd_mm < 1.0
-    assert a.icc > 0.99
+def _truth_rows(sim, ev):
+    """Included strides of an evaluation: (IMU, mocap reference, true stride), horizontal
+    metres. The true stride is the simulator's: the foot's footprints (ankle in foot
+    flat) on a shank, the plate centre in mid foot flat on a foot; the truth stride is
+    the one starting at the true contact nearest the IMU's."""
+    by = {(st.trial.subject, st.trial.trial): st for st in sim.trials}
+    imu, ref, true = [], [], []
+    for m in ev.matches:
+        st = by[(m.subject, m.trial)]
+        lt = st.truth.legs[m.side]
+        r = st.trial.leg(m.side).rows()[m.i_start]
+        j = np.clip(np.searchsorted(lt.ic_row, r), 1, lt.ic_row.size - 1)
+        j = np.where(np.abs(lt.ic_row[j - 1] - r) < np.abs(lt.ic_row[j] - r), j - 1, j)
+        for k in np.flatnonzero(m.included):
+            jj = j[k]
+            if lt.mount == "foot":
+                if jj + 2 >= lt.ho_time_s.size:
+                    continue
+                tm = 0.5 * (lt.ff_time_s[jj : jj + 2] + lt.ho_time_s[jj + 1 : jj + 3])
+                p = lt.plate_state(tm).position_m
+                true.append(np.linalg.norm(p[1, :2] - p[0, :2]))
+            else:
+                true.append(lt.foot_stride_length_horizontal_m[jj])
+            imu.append(m.imu_length_horizontal_m[k])
+            ref.append(m.ref_length_horizontal_m[k])
+    return np.array(imu), np.array(ref), np.array(true)
+
+
+@pytest.mark.parametrize("mount", ["shank", "foot"])
+def test_reported_agreement_is_the_agreement_with_the_truth(mount):
+    """The issue's "does not flatter itself": per leg, the evaluation's mean and SD of
+    IMU minus reference within 0.5 mm of IMU minus the simulator's true stride (paper
+    preset, seed 0, the runtime's own strides). Measured: mean within 0.1 mm, SD within
+    0.31 mm (S01 right shank) and 0.04 mm (foot); the reference read at the IMU's own
+    instants, as before, was 1.5x too tight (reference minus truth SD 3-5 mm)."""
+    sim = simulate_study("paper", seed=0, mount=mount, n_trials=6)
+    ev = evaluate_study(sim.study)
+    n = 0
+    for sid in ("H01", "S01"):
+        for side in ("left", "right"):
+            sub = ev.__class__(
+                ev.runs,
+                tuple(m for m in ev.matches if m.subject == sid and m.side == side),
+                ev.strides,
+                ev.agreement,
+                ev.contacts,
+                ev.length,
+                ev.notes,
+            )
+            imu, ref, true = _truth_rows(sim, sub)
+            assert imu.size >= 15, (sid, side, imu.size)
+            n += imu.size
+            a, b = agreement(imu, ref), agreement(imu, true)
+            assert abs(a.eps_mean_mm - b.eps_mean_mm) < 0.5, (sid, side, a, b)
+            assert abs(a.eps_sd_mm - b.eps_sd_mm) < 0.5, (sid, side, a, b)
+    # every stride that the runtime trusts and the mocap captures is scored
+    assert n == int(ev.strides["included"].sum())
+
+
+def test_reference_does_not_depend_on_the_imus_instants(perfect):
+    """A perfect IMU's strides (its contacts on the true ones, read at the contacts)
+    get the footprint reference: within 1 mm of the true footprint stride."""
+    diffs = []
+    for st, ms in perfect:
+        for m in ms.values():
+            lt = st.truth.legs[m.side]
+            j0 = np.searchsorted(lt.ic_row, st.trial.leg(m.side).rows()[m.i_start])
+            k = np.flatnonzero(m.included & (j0 < lt.foot_stride_length_horizontal_m.size))
+            diffs.append(m.ref_length_horizontal_m[k] - lt.foot_stride_length_horizontal_m[j0[k]])
+    d = np.concatenate(diffs)
+    assert d.size >= 15
+    assert np.abs(d).max() < 0.001 * 3 and np.std(d) < 0.001
 
 
 def test_clock_rate_from_the_mocap_removes_the_devices_rate_error(sim, perfect, hemi):
@@ -185,16 +249,18 @@ def test_clock_rate_from_the_mocap_removes_the_devices_rate_error(sim, perfect, 
             # the rate is found to 1e-4 from some 2-4 s of plate motion (the right
             # device is 4e-3 slow)
             assert abs(m.clock.fs_hz / truth_fs[m.device] - 1) < 1e-4
-    # mapping at the nominal rate instead reads the right leg's strides over windows
-    # 0.4 % too short: the reference follows the device's rate error
+    # the reference is read between the mocap's own stances, so mapping at the nominal
+    # rate (0.4 % off on the right device) no longer moves it (it moved the mean by more
+    # than 2 mm when the reference was read at the IMU's mapped instants)
     st, legs = hemi
     m_leg = match_leg(st.trial, legs["right"], clock="leg")
     m_auto = match_leg(st.trial, legs["right"])
     assert m_leg.clock.fs_hz == 256.0
-    e_leg = np.nanmean(m_leg.imu_length_horizontal_m - m_leg.ref_length_horizontal_m)
-    e_auto = np.nanmean(m_auto.imu_length_horizontal_m - m_auto.ref_length_horizontal_m)
-    assert abs(e_auto) < 0.0005
-    assert e_leg > 0.002  # a window 0.4 % short of a ~1 m stride
+    both = m_leg.captured & m_auto.captured
+    assert both.sum() >= 3
+    np.testing.assert_allclose(
+        m_leg.ref_length_horizontal_m[both], m_auto.ref_length_horizontal_m[both], atol=1e-9
+    )
 
 
 def test_mocap_event_durations_are_the_true_stride_durations(perfect):
@@ -301,9 +367,10 @@ def test_partial_overlap_is_handled_and_reported(hemi):
     assert 0 < cut.captured.sum() < full.captured.sum()
     assert not (cut.captured & ~full.captured).any()
     both = cut.captured
-    # the same strides get the same reference, up to the spline's end condition
+    # the same strides get the same reference, up to the spline's end condition and the
+    # shank's pivot, fitted over the stances seen (fewer in the cut: 0.26 mm measured)
     assert np.allclose(
-        cut.ref_length_horizontal_m[both], full.ref_length_horizontal_m[both], atol=1e-4
+        cut.ref_length_horizontal_m[both], full.ref_length_horizontal_m[both], atol=5e-4
     )
 
 

@@ -14,14 +14,18 @@ For one leg of one trial (:func:`match_leg`):
    IMU's own error from that rate. That would make the reference follow the device
    error it is meant to measure. A calibrated rate, a rate from time stamps or an
    ``--fs`` is used as given;
-3. reference stride lengths: the reference point at the mapped instants of the IMU
-   stride's two length samples (its stride points: by default in the stances after its
-   two initial contacts, :func:`pipeline.strides.stride_points`; at the contacts with
-   ``stride_point="contact"``). The distance between them is taken in 3D and in the
-   plane orthogonal to the mocap's up axis. Only strides captured in full by both
-   systems count (both ends and every frame between them valid in the mocap, no
-   excluded gap), and only those whose length the runtime trusts (``included``: no
-   flag but ``start``, ``end``, ``pause`` or ``saturated``);
+3. reference stride lengths from the markers alone: the plate's stances (between swings
+   of its speed) and a footprint in each (:func:`pipeline.agreement.mocap_events.
+   mocap_stances`: the foot plate's centre at its slowest frames; on the shank the point
+   fixed in the plate that stays still in stance, the ankle). A reference stride runs
+   from one stance's footprint to the next one's, on straight walks and loops alike.
+   Each IMU stride is matched to the reference stride whose two stances hold its two
+   stride points (where the runtime reads its length, within ``STANCE_TOLERANCE_S``);
+   the IMU's timing never sets where the reference is read. The distance is taken in
+   3D and in the plane orthogonal to the mocap's up axis. Only strides captured in full
+   count (every frame between the two stances' slowest frames valid, no excluded gap),
+   and only those whose length the runtime trusts (``included``: no flag but ``start``,
+   ``end``, ``pause`` or ``saturated``);
 4. mocap gait events from the plate alone (:mod:`pipeline.agreement.mocap_events`). Each
    IMU contact, mapped onto the mocap clock, is matched to the nearest event within
    ``tolerance_s`` (one to one). A stride whose two contacts match two successive events
@@ -55,7 +59,7 @@ from ..strides import length_trusted
 from ..study import LegRun, TrialRun
 from ..types import Trial
 from .clock import ClockMap, Sync, cross_correlate
-from .mocap_events import MocapEvents, mocap_contacts
+from .mocap_events import MocapEvents, MocapStances, mocap_contacts, mocap_stances
 from .pairing import MATCH_TOLERANCE_S, contact_index, match_strides
 from .reference import (
     FILLED,
@@ -63,6 +67,8 @@ from .reference import (
     REBUILT,
     SEEN,
     PlateTrack,
+    captured,
+    horizontal,
     plate_track,
     reference_strides,
 )
@@ -82,6 +88,8 @@ CLOCK_MODES = ("auto", "leg", "xcorr")
 #: A manifest offset further than this from a clear cross-correlation estimate is
 #: refused (a tenth of a stride; a lab's synchronisation is good to a frame or two).
 OFFSET_CHECK_S = 0.1
+#: An IMU stride point belongs to a mocap stance it lies in or within this of (s).
+STANCE_TOLERANCE_S = 0.15
 #: IMU and reference stride lengths whose median ratio is outside this band are not
 #: the same quantity: a unit slip is a factor of 10 (cm), 1000 (mm) or 0.3048 (ft)
 #: squared away; a badly processed leg can under-read by half, which is a result to
@@ -113,6 +121,8 @@ class MatchInfo(NamedTuple):
         Fraction of the IMU recording's time span that the mocap recording covers.
     notes:
         What was handled on the way (partial overlap, estimated offset, ...).
+    stances:
+        The mocap stances the reference strides run between.
     """
 
     contact_i: np.ndarray
@@ -125,6 +135,7 @@ class MatchInfo(NamedTuple):
     long_gaps_s: tuple[tuple[float, float], ...]
     coverage: float
     notes: tuple[str, ...]
+    stances: MocapStances | None = None
 
     @property
     def contact_lag_s(self) -> np.ndarray:
@@ -155,9 +166,9 @@ class LegMatch:
     t_start_s, t_end_s:
         The contacts on the mocap clock.
     ref_length_m, ref_length_horizontal_m:
-        Reference lengths, the reference point's displacement between the stride's
-        length samples (``i_length_start``, ``i_length_end``) on the mocap clock (NaN
-        where the stride is not captured in full).
+        Reference lengths: the displacement between the footprints of the two mocap
+        stances that hold the stride's length samples (NaN where the stride spans no two
+        successive stances or is not captured in full).
     captured:
         Captured in full by the mocap (both ends valid, no missing frame between).
     trusted:
@@ -395,11 +406,29 @@ def match_leg(
     s = run.result.strides
     t0 = cm.to_mocap(s.i_start)
     t1 = cm.to_mocap(s.i_end)
-    # the reference is read where the runtime reads the stride's length (its stride
-    # points: in the stances after the contacts, or at the contacts)
-    ref3, refh, cap = reference_strides(
-        track, cm.to_mocap(s.i_length_start), cm.to_mocap(s.i_length_end)
-    )
+    # the reference stride runs between two stances found in the plate's motion alone;
+    # each IMU stride is matched to it by its stride points (where the runtime reads its
+    # length) falling in those two successive stances
+    stances = mocap_stances(track, pivot=rec.mount == "shank")
+    k0 = stances.index(cm.to_mocap(s.i_length_start), STANCE_TOLERANCE_S)
+    k1 = stances.index(cm.to_mocap(s.i_length_end), STANCE_TOLERANCE_S)
+    paired = (k0 >= 0) & (k1 == k0 + 1)
+    paired[paired] &= stances.run[k0[paired]] == stances.run[k1[paired]]
+    ka, kb = np.where(paired, k0, 0), np.where(paired, k1, 0)
+    if stances.n:
+        cap = paired & captured(track, stances.event_s[ka], stances.event_s[kb])
+        d = stances.point_m[kb] - stances.point_m[ka]
+    else:
+        cap = np.zeros(s.n, dtype=bool)
+        d = np.zeros((s.n, 3))
+    ref3 = np.where(cap, np.linalg.norm(d, axis=1), np.nan)
+    refh = np.where(cap, np.linalg.norm(horizontal(d, track.up_axis), axis=1), np.nan)
+    n_unpaired = int((~paired).sum())
+    if n_unpaired:
+        notes.append(
+            f"{n_unpaired} of {s.n} IMU strides do not span two successive stances of the"
+            " mocap: no reference"
+        )
     trusted = length_trusted(s.flags)
 
     ok = cap & trusted & (refh > 0.05)
@@ -470,6 +499,7 @@ def match_leg(
             long_gaps_s=track.long_gap_times_s(),
             coverage=float(coverage),
             notes=tuple(notes),
+            stances=stances,
         ),
     )
 

@@ -231,3 +231,158 @@ def mocap_contacts(
     start = times_a[:-1][same]
     end = times_a[1:][same]
     return MocapEvents(times_a, run_a, start, end, end - start, direction)
+
+
+#: The shank's slow frames: within this of its slowest frame and this much faster (s, m/s).
+PIVOT_WINDOW = (0.2, 0.3)
+
+STANCE_RULE = (
+    "stance between swings of the plate's speed (over half its 99th percentile); the stance"
+    " point at its slowest frames (the foot's plate centre; on the shank the point of the"
+    " plate that stays fixed there: the ankle it pivots about)"
+)
+
+
+@dataclass(frozen=True)
+class MocapStances:
+    """The stances of one leg found in its plate's motion alone, and a footprint in each.
+
+    Attributes
+    ----------
+    start_s, end_s:
+        ``(k,)`` each stance's first and last frame time (mocap clock): the frames
+        between two swings of the plate.
+    event_s:
+        ``(k,)`` the stance's slowest frame (foot flat, mid-stance).
+    point_m:
+        ``(k, 3)`` its footprint, lab frame (see :data:`STANCE_RULE`).
+    run:
+        ``(k,)`` the run of valid frames it lies in.
+    pivot_plate_m:
+        ``(3,)`` the fixed point in the plate frame (zeros on a foot or without
+        orientation).
+    rule:
+        The rule, in words.
+    """
+
+    start_s: np.ndarray
+    end_s: np.ndarray
+    event_s: np.ndarray
+    point_m: np.ndarray
+    run: np.ndarray
+    pivot_plate_m: np.ndarray
+    rule: str = STANCE_RULE
+
+    @property
+    def n(self) -> int:
+        return int(self.event_s.size)
+
+    def index(self, t_s: np.ndarray, tolerance_s: float) -> np.ndarray:
+        """``(m,)`` the stance each time lies in (or within ``tolerance_s`` of), else -1."""
+        t = np.asarray(t_s, dtype=np.float64)
+        out = np.full(t.shape, -1, dtype=np.int64)
+        for k in range(self.n):
+            inside = (t >= self.start_s[k] - tolerance_s) & (t <= self.end_s[k] + tolerance_s)
+            out[inside & (out < 0)] = k
+        return out
+
+
+def mocap_stances(
+    track: PlateTrack,
+    *,
+    pivot: bool = False,
+    lowpass_hz: float = 8.0,
+    swing_ratio: float = 0.5,
+    min_swing_s: float = 0.08,
+    slow_window_s: float = 0.1,
+    slow_speed_m_s: float = 0.03,
+) -> MocapStances:
+    """Stances and footprints of one leg from its plate alone (no IMU, no walk direction).
+
+    Works on straight walks, loops and turns alike: only the plate's speed is used.
+
+    Parameters
+    ----------
+    track:
+        The plate (:func:`pipeline.agreement.reference.plate_track`).
+    pivot:
+        Find the point fixed in the plate frame that stays still through the stances
+        (the shank's ankle; needs the plate's orientation): one least-squares fit over
+        every stance's slow frames; else the reference point itself (a foot's plate).
+    lowpass_hz:
+        Zero-phase low-pass of the speed.
+    swing_ratio:
+        A swing is where the speed exceeds this fraction of its 99th percentile.
+    min_swing_s:
+        Shortest swing.
+    slow_window_s, slow_speed_m_s:
+        The stance's slow frames: within ``slow_window_s`` of its slowest frame and at
+        most ``slow_speed_m_s`` faster than it (the foot flat, not the rockers).
+    """
+    n = track.n_frames
+    t = track.time_s
+    speed = np.full(n, np.nan)
+    for s, e in runs(track.valid):
+        if e - s < 8:
+            continue
+        v = np.linalg.norm(np.gradient(track.position_m[s:e], t[s:e], axis=0), axis=1)
+        speed[s:e] = _lowpass(v, track.fs_hz, min(lowpass_hz, 0.45 * track.fs_hz))
+    fin = np.isfinite(speed)
+    empty = np.zeros(0)
+    if not fin.any():
+        return MocapStances(
+            empty, empty, empty, np.zeros((0, 3)), np.zeros(0, np.int64), np.zeros(3)
+        )
+    level = swing_ratio * np.percentile(speed[fin], 99)
+    min_len = max(1, int(round(min_swing_s * track.fs_hz)))
+    if pivot:  # the shank turns through stance: a wider window to fix its pivot
+        slow_window_s, slow_speed_m_s = PIVOT_WINDOW
+    half = max(1, int(round(slow_window_s * track.fs_hz)))
+    spans, run_ids, slow = [], [], []
+    for r, (s, e) in enumerate(runs(fin)):
+        sw = [(a, b) for a, b in runs(speed[s:e] > level) if b - a >= min_len]
+        bounds = [0] + [x for ab in sw for x in ab] + [e - s]
+        for a, b in zip(bounds[0::2], bounds[1::2], strict=True):
+            if b - a < 2:
+                continue
+            j = a + int(np.argmin(speed[s + a : s + b]))
+            spans.append((s + a, s + b - 1, s + j))
+            run_ids.append(r)
+            lo, hi = max(a, j - half), min(b, j + half + 1)
+            near = np.arange(s + lo, s + hi)
+            slow.append(near[speed[near] <= speed[s + j] + slow_speed_m_s])
+    k = len(spans)
+    if k == 0:
+        return MocapStances(
+            empty, empty, empty, np.zeros((0, 3)), np.zeros(0, np.int64), np.zeros(3)
+        )
+    r_plate = np.zeros(3)
+    have_rot = all(np.isfinite(track.rotation[idx]).all() for idx in slow)
+    if pivot and have_rot:
+        # p_t + R_t r = c_k for every slow frame t of stance k: unknowns r, c_1..c_k
+        rows = sum(idx.size for idx in slow)
+        a_mat = np.zeros((3 * rows, 3 + 3 * k))
+        b_vec = np.zeros(3 * rows)
+        i = 0
+        for kk, idx in enumerate(slow):
+            for f in idx:
+                a_mat[3 * i : 3 * i + 3, :3] = track.rotation[f]
+                a_mat[3 * i : 3 * i + 3, 3 + 3 * kk : 6 + 3 * kk] = -np.eye(3)
+                b_vec[3 * i : 3 * i + 3] = -track.position_m[f]
+                i += 1
+        sol = np.linalg.lstsq(a_mat, b_vec, rcond=1e-6)[0]
+        r_plate = sol[:3]
+    points = np.array(
+        [
+            np.mean(
+                track.position_m[idx]
+                + (track.rotation[idx] @ r_plate if pivot and have_rot else 0.0),
+                axis=0,
+            )
+            for idx in slow
+        ]
+    )
+    sp = np.asarray(spans)
+    return MocapStances(
+        t[sp[:, 0]], t[sp[:, 1]], t[sp[:, 2]], points, np.asarray(run_ids, np.int64), r_plate
+    )
