@@ -547,3 +547,27 @@ def test_ungiven_marker_link_and_leg_without_mocap_are_skipped_with_a_note(hemi)
     assert {m.side for m in e.matches} == {"left"}
     assert any(side == "right" and "skipped" in note for _, _, side, note in e.notes)
     assert isinstance(st.trial.mocap_links["left"], MocapLink)
+
+
+def test_evaluate_scores_chosen_trials_only(sim):
+    ev = evaluate_study(sim.study, trials=["T02"])
+    assert {m.trial for m in ev.matches} == {"T02"}
+    assert set(ev.strides["trial"]) == {"T02"}
+    with pytest.raises(InputError, match="T99 not in the study"):
+        evaluate_study(sim.study, trials=["T99"])
+
+
+def test_pyshoe_loops_are_scored_with_their_turns():
+    """The real PyShoe walks (loops in a 3 x 3 m room): a reference for nearly every
+    stride from the markers alone (163 of 173 measured), and with turns counted over 100
+    strides scored (123 measured; 9 without, as turns are most strides there)."""
+    from pipeline.io import read_study
+    from tests.conftest import shared_file
+
+    study = read_study(shared_file("pyshoe-vicon/manifest.csv"))
+    ev = evaluate_study(study, include_turns=True)
+    s = ev.strides
+    assert s["ref_length_m"].notna().mean() > 0.9
+    assert s["included"].sum() > 100
+    both = ev.agreement[(ev.agreement.side == "both") & (ev.agreement.group == "all")].iloc[0]
+    assert both["n"] == s["included"].sum()

@@ -51,6 +51,16 @@ def configure(p: argparse.ArgumentParser) -> None:
         help="fill mocap gaps up to this long (s), exclude longer ones (default 0.1)",
     )
     p.add_argument(
+        "--trials",
+        metavar="T1,T2",
+        help="score these trials only (comma-separated trial names; e.g. the held-out ones)",
+    )
+    p.add_argument(
+        "--include-turns",
+        action="store_true",
+        help="count strides flagged turn (loops in a small room turn at most strides)",
+    )
+    p.add_argument(
         "--figures",
         choices=["first", "all", "none"],
         default="first",
@@ -101,6 +111,10 @@ def run(args) -> int:
         clock=args.clock,
         max_gap_s=args.max_gap,
         check_offset=not args.no_offset_check,
+        trials=None
+        if args.trials is None
+        else [t.strip() for t in args.trials.split(",") if t.strip()],
+        include_turns=args.include_turns,
     )
     write_evaluation(ev, out, force=args.force, figures=args.figures)
     for subject, trial, side, note in ev.notes:

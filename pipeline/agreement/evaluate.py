@@ -10,13 +10,15 @@ and Table 1 (:func:`pipeline.agreement.stats.agreement_table`). The files are
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
+import numpy as np
 import pandas as pd
 
 from ..errors import InputError
 from ..mounts import MountSettings
 from ..params import LegParams
+from ..strides import length_trusted
 from ..study import TrialRun, process_trial
 from ..types import Study, Trial
 from .match import LegMatch, match_leg
@@ -62,6 +64,10 @@ class Evaluation:
     notes: tuple[tuple[str, str, str, str], ...]
 
 
+def _without_turn(flags: str) -> str:
+    return ";".join(f for f in flags.split(";") if f != "turn")
+
+
 def evaluate_study(
     study: Study | Iterable[Trial],
     *,
@@ -76,6 +82,8 @@ def evaluate_study(
     max_gap_s: float = MAX_GAP_S,
     tolerance_s: float = MATCH_TOLERANCE_S,
     check_offset: bool = True,
+    trials: Iterable[str] | None = None,
+    include_turns: bool = False,
     progress: Callable[[Trial], None] | None = None,
 ) -> Evaluation:
     """Process every trial with mocap and compare it with the mocap.
@@ -91,6 +99,11 @@ def evaluate_study(
         ``"horizontal"`` (default, as DESIGN.md) or ``"3d"``.
     offset, clock, max_gap_s, tolerance_s, check_offset:
         As :func:`match_leg`.
+    trials:
+        Trial names to score (e.g. the held-out ones); default every trial.
+    include_turns:
+        Count strides flagged ``turn`` (whose length is measured by the mocap as any
+        other: on loops in a small room most strides turn); default they are left out.
     progress:
         Called with each trial before it is processed.
 
@@ -101,9 +114,18 @@ def evaluate_study(
     """
     if length not in LENGTHS:
         raise InputError(f"--length must be one of {', '.join(LENGTHS)}, got {length!r}")
-    trials = study.trials if isinstance(study, Study) else tuple(study)
+    chosen = study.trials if isinstance(study, Study) else tuple(study)
+    if trials is not None:
+        keep = {str(t) for t in trials}
+        unknown = sorted(keep - {t.trial for t in chosen})
+        if unknown:
+            raise InputError(
+                f"--trials: {', '.join(unknown)} not in the study (its trials:"
+                f" {', '.join(sorted({t.trial for t in chosen}))})"
+            )
+        chosen = tuple(t for t in chosen if t.trial in keep)
     runs, matches, notes = [], [], []
-    for t in trials:
+    for t in chosen:
         if t.mocap is None or not t.mocap_links:
             notes.append((t.subject, t.trial, "", "no mocap: trial skipped"))
             continue
@@ -131,6 +153,19 @@ def evaluate_study(
                 tolerance_s=tolerance_s,
                 check_offset=check_offset,
             )
+            turn = np.array(["turn" in f.split(";") for f in m.flags], dtype=bool)
+            if include_turns and turn.any():
+                m = replace(m, trusted=length_trusted([_without_turn(f) for f in m.flags]))
+            elif m.n and (turn & m.captured).sum() > 0.5 * m.captured.sum():
+                notes.append(
+                    (
+                        t.subject,
+                        t.trial,
+                        side,
+                        f"{int((turn & m.captured).sum())} of {int(m.captured.sum())} captured"
+                        " strides turn (flag turn) and are left out; --include-turns counts them",
+                    )
+                )
             matches.append(m)
             notes += [(t.subject, t.trial, side, x) for x in m.info.notes]
             notes += [(t.subject, t.trial, side, f"runtime: {x}") for x in leg.notes]

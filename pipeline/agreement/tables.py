@@ -8,7 +8,6 @@ from collections.abc import Iterable
 import numpy as np
 import pandas as pd
 
-from ..strides import length_trusted
 from ..study import TrialRun, strides_table
 from .match import LegMatch
 
@@ -67,6 +66,7 @@ def strides_frame(
                 ref_length_3d_m=np.nan,
                 ref_length_horizontal_m=np.nan,
                 captured=False,
+                trusted_=False,
                 t_start_mocap_s=np.nan,
                 t_end_mocap_s=np.nan,
                 mocap_duration_s=np.nan,
@@ -78,6 +78,7 @@ def strides_frame(
                 ref_length_3d_m=m.ref_length_m[k],
                 ref_length_horizontal_m=m.ref_length_horizontal_m[k],
                 captured=bool(m.captured[k]),
+                trusted_=bool(m.trusted[k]),
                 t_start_mocap_s=m.t_start_s[k],
                 t_end_mocap_s=m.t_end_s[k],
                 mocap_duration_s=m.mocap_duration_s[k],
@@ -91,7 +92,8 @@ def strides_frame(
     imu = out["length_m"] if length == "3d" else out["length_horizontal_m"]
     out["eps_mm"] = 1000.0 * (imu - out["ref_length_m"])
     out["eps_pct"] = 100.0 * (imu - out["ref_length_m"]) / out["ref_length_m"]
-    out["included"] = out["captured"].astype(bool) & length_trusted(out["flags"].tolist())
+    # the match's own trust (evaluate_study may count turn strides)
+    out["included"] = out["captured"].astype(bool) & out["trusted_"].astype(bool)
     return out[[c for c in base.columns if c != "flags"] + REFERENCE_COLUMNS]
 
 
