@@ -197,7 +197,10 @@ def test_paper_preset_stride_counts():
             )
 
 
-def test_foot_is_exactly_still_in_foot_flat():
+def test_foot_is_never_still_in_foot_flat_yet_stays_in_place():
+    """With noise and device errors off, the foot in mid foot flat turns (its stance
+    roll: a few deg/s, never 0) while its sensor moves by millimetres only (it turns
+    about the planted ankle)."""
     sim = simulate_study(
         "paper", seed=0, mount="foot", noise=False, device_errors=False, n_trials=1
     )
@@ -205,12 +208,14 @@ def test_foot_is_exactly_still_in_foot_flat():
         for side in ("left", "right"):
             leg, tr = st.trial.leg(side), st.truth.legs[side]
             fs = tr.fs_effective_hz
-            for i in range(tr.ic_time_s.size - 1):
+            for i in range(1, tr.ic_time_s.size - 1):
                 a, b = tr.ff_time_s[i], tr.ho_time_s[i + 1]
                 sl = slice(int(np.ceil((a + 0.25 * (b - a)) * fs)), int((b - 0.25 * (b - a)) * fs))
                 assert sl.stop > sl.start
-                assert np.abs(leg.gyr_rad_s[sl]).max() < 1e-9
-                assert np.abs(np.linalg.norm(leg.acc_m_s2[sl], axis=1) - G).max() < 1e-9
+                rate_dps = np.degrees(np.linalg.norm(leg.gyr_rad_s[sl], axis=1))
+                assert rate_dps.min() > 0.5 and rate_dps.max() < 40.0
+                p = tr.state(np.arange(sl.start, sl.stop) / fs).position_m
+                assert np.ptp(p, axis=0).max() < 0.01
 
 
 # ---------------------------------------------------------------- against the real ranges
@@ -255,25 +260,19 @@ def sim_statistics_paper():
 
 #: (mount, subject, statistic) -> the value measured when the simulator missed the range.
 KNOWN_MISSES: dict[tuple[str, str, str], str] = {
-    ("shank", "H01", "acc_p99_g"): "measured left 4.141, right 3.996, real 1.808-2.457",
-    ("shank", "H01", "heel_strike_g"): "measured left 3.669, right 3.497, real 2.205-2.76",
-    ("shank", "H01", "gyr_max_dps"): "measured left 350.8, right 350.9, real 459.9-508.1",
-    ("shank", "H01", "stance_min_dps"): "measured left 3.431, right 4.072, real 20.42-27.64",
-    ("shank", "H01", "stance_fraction"): "measured left 0.1475, right 0.1421, real 0.238-0.2682",
-    ("shank", "H01", "stance_rate_dps"): "measured left 23.41, right 20.36, real 39.31-45.65",
-    ("shank", "S01", "acc_p99_g"): "measured left 2.782, real 1.808-2.457",
-    ("shank", "S01", "heel_strike_g"): "measured left 3.394, real 2.205-2.76",
-    ("shank", "S01", "gyr_max_dps"): "measured left 272.4, right 170.6, real 459.9-508.1",
+    ("shank", "H01", "acc_p99_g"): "measured left 5.006, right 4.826, real 1.808-2.457",
+    ("shank", "H01", "heel_strike_g"): "measured left 3.274, right 3.225, real 2.205-2.76",
+    ("shank", "H01", "stance_fraction"): "measured left 0.1524, right 0.1573, real 0.238-0.2682",
+    ("shank", "H01", "stance_rate_dps"): "measured left 37.58, right 35.04, real 39.31-45.65",
+    ("shank", "S01", "acc_p99_g"): "measured left 3.169, real 1.808-2.457",
+    ("shank", "S01", "heel_strike_g"): "measured left 3.133, right 2.046, real 2.205-2.76",
+    ("shank", "S01", "gyr_max_dps"): "measured left 359.6, right 225.2, real 459.9-508.1",
     ("shank", "S01", "gyr_f95_hz"): "measured right 3.5, real 4-8",
-    ("shank", "S01", "stance_min_dps"): "measured left 3.449, right 5.923, real 20.42-27.64",
-    ("shank", "S01", "stance_fraction"): "measured left 0.3162, right 0.3336, real 0.238-0.2682",
-    ("shank", "S01", "stance_rate_dps"): "measured left 19.45, right 15.64, real 39.31-45.65",
-    ("foot", "H01", "stance_min_dps"): "measured left 0.5758, real 0.8115-23.02",
-    ("foot", "H01", "stance_rate_dps"): "measured left 0.8501, right 3.538, real 3.959-93.33",
-    ("foot", "S01", "gyr_max_dps"): "measured right 283.5, real 402.4-1806",
-    ("foot", "S01", "gyr_f95_hz"): "measured left 4.5, right 4, real 5-20",
-    ("foot", "S01", "stance_min_dps"): "measured left 0.5699, real 0.8115-23.02",
-    ("foot", "S01", "stance_rate_dps"): "measured left 0.8792, right 3.54, real 3.959-93.33",
+    ("shank", "S01", "stance_min_dps"): "measured left 18.76, right 13.36, real 26.85-32.69",
+    ("shank", "S01", "stance_fraction"): "measured left 0.3188, right 0.3313, real 0.238-0.2682",
+    ("shank", "S01", "stance_rate_dps"): "measured left 27.92, right 23.17, real 39.31-45.65",
+    ("foot", "S01", "gyr_max_dps"): "measured right 284, real 402.2-1749",
+    ("foot", "S01", "gyr_f95_hz"): "measured left 4.5, right 4, real 5-19",
 }
 
 

@@ -45,12 +45,14 @@ trailing foot is brought level); 1.5-3 s of standing end the trial
 
 Each leg: in stance the foot rolls over the heel (heel rocker), lies flat, and rolls over
 the metatarsal heads (toe rocker) about contact points that do not slide; the shank rolls
-forward over the planted foot throughout stance, quick after contact, slowest in
-mid-stance (about a quarter of its stance mean: 10-15 deg/s healthy, 4-10 deg/s
-hemiparetic), fastest before toe off, so a shank sensor 0.27 m above the ankle is never
-still in stance, while a foot sensor is exactly still in foot flat. A plain
-zero-velocity update on the shank therefore under-reads (the sensor moves at a few
-cm/s where it is taken to be still). In swing the shank's rate turns smoothly to a
+forward over the planted foot throughout stance, quick after contact, slower in
+mid-stance, fastest before toe off; in every walking stance both segments also roll
+sideways by the leg's ``stance_roll_deg`` (the foot everts, the shank sways over it),
+fastest in mid-stance. Neither sensor is ever still in a walking stance: the healthy
+shank's slowest rate in detected stance is about 30 deg/s (real shanks 27-33), the
+foot's a few deg/s while its ankle stays planted. A plain zero-velocity update on the
+shank therefore under-reads (the sensor moves at several cm/s where it is taken to be
+still). In swing the shank's rate turns smoothly to a
 forward peak at mid-swing (set by the swing range, i.e. by knee flexion) and back; the
 foot plantar-flexes to about -60 deg after toe off and dorsiflexes to about +24 deg
 before contact; the ankle rises (peak height early), clears the floor by the toe
@@ -83,8 +85,8 @@ stride-time variability (SD)                   2 % / 4 % of stride time         
                                                                                      Balasubramanian et al. 2009 (Gait Posture
                                                                                      29:408)
 shank swing range                              75 deg / 45 paretic, 60 non-paretic   assumed; gives peak swing rates of about
-                                                                                     330 / 160 / 255 deg/s, in the range of
-                                                                                     Aminian et al. 2002 (J Biomech 35:689)
+                                                                                     460 / 225 / 360 deg/s (real healthy shanks
+                                                                                     in shared/data: 460-508 deg/s)
 foot pitch: swing maximum / range              +24 / 86 deg (paretic 10 / 45)        assumed, of the order of foot-worn IMU
                                                                                      reports (Mariani et al. 2010, J Biomech
                                                                                      43:2999)
@@ -128,6 +130,9 @@ states the tolerances.
 Speed: about 80 ms of one core per trial (a 200-subject, six-trial cohort takes about
 1.5 minutes on one core; ``simulate_study(workers=N)`` spreads subjects over processes
 with identical results).
+
+Realism against the real recordings: :mod:`pipeline.sim.realism` and
+``experiments/realism.py``.
 
 Not simulated: closed-loop or curved walks (``TrialConfig.loop`` must be False), turns,
 magnetometers, temperature drift, cross-axis sensitivity, marker occlusion other than the

@@ -59,13 +59,16 @@ SETTLE_S = 0.6
 
 #: Peak forward swing rate (at mid-swing) = this factor * swing range / swing time; the
 #: realised range between the swing's extremes is then a little less than the nominal.
-SHANK_PEAK_RATE_FACTOR = 1.9
-#: The shank's rate at contact and at toe off, relative to its mean rate over the stance
-#: (assumed): quick after contact (loading response), slow in mid-stance (about 0.27 of
-#: the mean: it rolls on, never still), fastest in pre-swing (knee flexion before toe
-#: off), the shape of shank angular-rate recordings (Aminian et al. 2002).
+#: 2.5 (was 1.9) gives the healthy shank a |gyr| maximum of 462 deg/s, inside the real
+#: shanks' 460-508 deg/s (neura-sparse-sample, experiments/realism.py).
+SHANK_PEAK_RATE_FACTOR = 2.5
+#: The shank's rate at contact and at toe off, relative to its mean rate over the stance:
+#: quick after contact (loading response), slower in mid-stance, fastest in pre-swing
+#: (knee flexion before toe off), the shape of shank angular-rate recordings (Aminian et
+#: al. 2002). Set (were 1.2 and 1.8) so that with the stance roll the healthy shank's
+#: slowest rate in detected stance is 29-32 deg/s (real shanks: 27-33 deg/s).
 STANCE_IC_RATE = 1.2
-STANCE_TO_RATE = 1.8
+STANCE_TO_RATE = 1.75
 #: Swing fractions of the foot's plantar-flexed minimum and toe-up maximum.
 FOOT_SWING_MIN_AT = 0.20
 FOOT_SWING_MAX_AT = 0.80
@@ -122,6 +125,7 @@ class LegPlan:
     circumduction_m: np.ndarray
     contact_velocity_m_s: np.ndarray
     rest_s: float
+    stance_roll_rad: np.ndarray | None = None  # (n,) roll through the stance after swing j
 
     @property
     def n_swings(self) -> int:
@@ -282,6 +286,7 @@ def plan_walk(subject: SubjectParams, config: TrialConfig, rng: np.random.Genera
                 g.toe_clearance_m * (1.0 + 0.25 * rng.standard_normal(n)), 0.004
             ),
             circumduction_m=np.full(n, g.circumduction_m),
+            stance_roll_rad=np.full(n, g.stance_roll_deg * DEG),
             contact_velocity_m_s=vland,
             rest_s=float(rest[side]),
         )
@@ -402,13 +407,29 @@ def build_leg_model(
     windows.append(now(lp.rest_s))
     shank_pitch = D.compose(pieces, windows, t_end)
 
-    # shank roll: circumduction tilts the shank outward in swing
-    pieces, windows = [D.hold(0.0)], []
-    for j in range(n):
-        roll = out * math.atan2(lp.circumduction_m[j], 0.85)
-        pieces += [D.swing_bump(lp.to_s[j], lp.ic_s[j], 0.0, 0.0, roll), D.hold(0.0)]
-        windows += [now(lp.to_s[j]), now(lp.ic_s[j])]
-    shank_roll = D.compose(pieces, windows, t_end)
+    # segment roll: in each walking stance (contact to the next toe off) the shank and
+    # the foot roll sideways by the stance roll (the foot everts, the shank sways over
+    # it), an S-curve fastest in mid-stance, where the sagittal rates are slowest, so the
+    # segments are never still; in swing they roll back (the shank outward first:
+    # circumduction tilts it in swing). The first stance (standing) and the last one
+    # (to rest) do not roll.
+    a_st = out * lp.stance_roll_rad
+
+    def roll_curve(swing_peak: np.ndarray):
+        pieces, windows = [D.hold(0.0)], []
+        for j in range(n):
+            back = a_st[j - 1] if j > 0 else 0.0
+            pieces.append(D.swing_bump(lp.to_s[j], lp.ic_s[j], back, 0.0, swing_peak[j]))
+            windows.append(now(lp.to_s[j]))
+            if j + 1 < n:
+                pieces.append(D.ramp(lp.ic_s[j], 0.0, 0.0, lp.to_s[j + 1], a_st[j], 0.0))
+            else:
+                pieces.append(D.hold(0.0))
+            windows.append(now(lp.ic_s[j]))
+        return D.compose(pieces, windows, t_end)
+
+    shank_roll = roll_curve(out * np.arctan2(lp.circumduction_m, 0.85))
+    foot_roll = roll_curve(np.zeros(n))
 
     # foot pitch: four ramps per cycle, each meeting the next with zero acceleration,
     # jerk and snap (C4): rolling from flat onto the toe (toe-down all the way), on
@@ -560,6 +581,7 @@ def build_leg_model(
         geometry=geo,
         shank_pitch=shank_pitch,
         shank_roll=shank_roll,
+        foot_roll=foot_roll,
         foot_pitch=foot_pitch,
         ankle_x=ankle[0],
         ankle_y=ankle[1],

@@ -7,7 +7,7 @@ seconds from the IMU's first sample):
   flat, toe rocker) that is itself settling onto the floor after initial contact; in swing
   the ankle follows C4 curves that start and end on the stance motion;
 - the segment rotation ``R_seg(t)`` (shank: ``rot_y(pitch) @ rot_x(roll)``; foot:
-  ``rot_y(-pitch)``) with its first two derivatives by the product rule;
+  ``rot_y(-pitch) @ rot_x(roll)``) with its first two derivatives by the product rule;
 - the sensor position ``p = A + R_seg r + d(t)`` where ``r`` is the sensor offset in the
   segment frame and ``d`` the strap/tissue oscillation;
 - the sensor orientation ``R = R_seg rot_y(alpha(t)) M`` (``alpha``: the oscillation's
@@ -261,18 +261,18 @@ def _segment_motion(model: LegModel, t: np.ndarray, foot_pitch):
     ``(n, 3)`` each (segment frame).
 
     Shank: ``R = rot_y(pitch) rot_x(roll)``, body rate ``roll' e_x + pitch' rot_x(roll)^T
-    e_y``. Foot: ``R = rot_y(-pitch)``, body rate ``-pitch' e_y``.
+    e_y``. Foot: the same with ``-pitch`` (its pitch is toe up positive) and its roll.
     """
     n = t.size
     w = np.zeros((n, 3))
     dw = np.zeros((n, 3))
     if model.mount == "foot":
         th, dth, ddth = foot_pitch
-        w[:, 1] = -dth
-        dw[:, 1] = -ddth
-        return rot_y(-th), w, dw
-    ph, dph, ddph = model.shank_pitch(t)
-    rh, drh, ddrh = model.shank_roll(t)
+        ph, dph, ddph = -th, -dth, -ddth
+        rh, drh, ddrh = model.foot_roll(t)
+    else:
+        ph, dph, ddph = model.shank_pitch(t)
+        rh, drh, ddrh = model.shank_roll(t)
     c, s = np.cos(rh), np.sin(rh)
     w[:, 0] = drh
     w[:, 1] = dph * c

@@ -28,7 +28,7 @@ class LegModel:
         Leg and sensor placement.
     geometry:
         Segment geometry.
-    shank_pitch, shank_roll, foot_pitch:
+    shank_pitch, shank_roll, foot_pitch, foot_roll:
         Curves of the segment angles (rad).
     ankle_x, ankle_y, ankle_z:
         Curves of the ankle position in swing (m); outside swing the ankle follows the
@@ -61,6 +61,7 @@ class LegModel:
     shank_pitch: Curve
     shank_roll: Curve
     foot_pitch: Curve
+    foot_roll: Curve
     ankle_x: Curve
     ankle_y: Curve
     ankle_z: Curve

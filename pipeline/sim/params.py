@@ -88,6 +88,10 @@ class GaitParams:
         Lateral position of the foot line (earth y; positive to the left).
     lateral_sd_m:
         Stride-to-stride SD of the foot's lateral placement.
+    stance_roll_deg:
+        How far the shank and the foot roll sideways through each walking stance (the
+        foot everts, the shank sways over it), fastest in mid-stance: a stance is never
+        still. Assumed, of the order of rearfoot eversion in stance (a few degrees).
     """
 
     step_length_m: float = 0.68
@@ -107,6 +111,7 @@ class GaitParams:
     angle_sd_deg: float = 1.0
     lateral_offset_m: float = 0.05
     lateral_sd_m: float = 0.01
+    stance_roll_deg: float = 4.0
 
     def __post_init__(self) -> None:
         _check(0.1 < self.step_length_m < 1.5, f"step_length_m out of range: {self.step_length_m}")

@@ -5,7 +5,9 @@ the samples alone (no truth events), so the simulator can be held to the range t
 recordings of the same mount span (``experiments/realism.py`` prints the table,
 ``tests/test_sim_realism.py`` checks it).
 
-Strides are found from the angular rate: the swing peaks of ``|omega|`` (low-passed at
+Every recording is first resampled to :data:`COMMON_FS_HZ` (anti-aliased), so that
+devices of different rates are compared at one bandwidth. Strides are found from the
+angular rate: the swing peaks of ``|omega|`` (low-passed at
 6 Hz, above 40 % of its 99th percentile, at least 0.5 s apart); a stride runs from one
 swing peak to the next when they are 0.6-2.5 s apart. Every statistic except the stream
 defects is read over those strides only (the walking), so standing before and after a
@@ -24,8 +26,10 @@ Statistics (:data:`STATISTICS` names them, with their units):
     The frequency below which 95 % of the power of ``|omega|`` (mean removed, Welch, 2 s
     segments) lies, over the walking (Hz).
 ``stance_min_dps``
-    Median over strides of the minimum ``|omega|`` in the stride (the quietest moment of
-    stance, deg/s); exactly 0 for a sensor held still.
+    Median over strides of the minimum ``|omega|`` in the stride's detected stance (the
+    seed's rule below; the quietest moment of stance, deg/s); exactly 0 for a sensor held
+    still. (Over the whole stride it would find the shank's sagittal rate crossing zero
+    in terminal swing.)
 ``stance_fraction``
     Share of the walking samples that the seed's stance rule (filtered acceleration
     magnitude deviation below 0.05 g; no rate gate) calls stance.
@@ -41,9 +45,10 @@ Statistics (:data:`STATISTICS` names them, with their units):
 from __future__ import annotations
 
 from dataclasses import dataclass
+from fractions import Fraction
 
 import numpy as np
-from scipy.signal import butter, find_peaks, sosfiltfilt, welch
+from scipy.signal import butter, find_peaks, resample_poly, sosfiltfilt, welch
 
 from pipeline.constants import STANDARD_GRAVITY_M_S2
 from pipeline.stance import detect_stance
@@ -57,13 +62,16 @@ STATISTICS: dict[str, tuple[str, str]] = {
     "heel_strike_g": ("g", "heel-strike peak, median"),
     "gyr_max_dps": ("deg/s", "|gyr| maximum"),
     "gyr_f95_hz": ("Hz", "95 % of |gyr| power below"),
-    "stance_min_dps": ("deg/s", "per-stride minimum |gyr|, median"),
+    "stance_min_dps": ("deg/s", "per-stride minimum |gyr| in detected stance, median"),
     "stance_fraction": ("", "detected stance at 0.05 g"),
     "stance_rate_dps": ("deg/s", "|gyr| in detected stance, median"),
     "defects_per_10k": ("/10k rows", "duplicated rows + missing samples"),
 }
 
 SEED_THRESHOLD_M_S2 = 0.05 * STANDARD_GRAVITY_M_S2
+#: Every recording is compared at this rate: the lowest among the real ones (the Xsens
+#: Awinda's 100 Hz, whose output is low-passed on the device).
+COMMON_FS_HZ = 100.0
 
 
 def stride_peaks(gyr_rad_s: np.ndarray, fs_hz: float) -> np.ndarray:
@@ -88,7 +96,17 @@ def _strides(peaks: np.ndarray, fs_hz: float) -> list[tuple[int, int]]:
     return out
 
 
-def leg_statistics(rec: LegRecording, fs_hz: float | None = None) -> dict[str, float]:
+def _resampled(x: np.ndarray, fs_hz: float, to_hz: float) -> np.ndarray:
+    """``x`` at ``to_hz`` (polyphase, anti-aliased; unchanged when already there)."""
+    frac = Fraction(to_hz / fs_hz).limit_denominator(1000)
+    if frac == 1:
+        return x
+    return resample_poly(x, frac.numerator, frac.denominator, axis=0)
+
+
+def leg_statistics(
+    rec: LegRecording, fs_hz: float | None = None, common_fs_hz: float | None = COMMON_FS_HZ
+) -> dict[str, float]:
     """The statistics of :data:`STATISTICS` for one leg recording.
 
     Parameters
@@ -97,6 +115,10 @@ def leg_statistics(rec: LegRecording, fs_hz: float | None = None) -> dict[str, f
         The recording (after the reader's repair; its ``report`` gives the defects).
     fs_hz:
         The rate (default the recording's nominal rate).
+    common_fs_hz:
+        Resample to this rate first (anti-aliased), so that recordings of different
+        rates are compared at one bandwidth: a 100 Hz device low-passes its impacts,
+        a 400 Hz one does not (default :data:`COMMON_FS_HZ`; None keeps the rate).
 
     Returns
     -------
@@ -104,9 +126,13 @@ def leg_statistics(rec: LegRecording, fs_hz: float | None = None) -> dict[str, f
         Statistic name -> value; NaN where the recording has fewer than 3 strides.
     """
     fs = float(fs_hz if fs_hz is not None else rec.fs_nominal_hz)
-    acc_g = np.linalg.norm(rec.acc_m_s2, axis=1) / STANDARD_GRAVITY_M_S2
-    gyr_dps = np.degrees(np.linalg.norm(rec.gyr_rad_s, axis=1))
-    strides = _strides(stride_peaks(rec.gyr_rad_s, fs), fs)
+    acc, gyr = rec.acc_m_s2, rec.gyr_rad_s
+    if common_fs_hz is not None:
+        acc, gyr = _resampled(acc, fs, common_fs_hz), _resampled(gyr, fs, common_fs_hz)
+        fs = float(common_fs_hz)
+    acc_g = np.linalg.norm(acc, axis=1) / STANDARD_GRAVITY_M_S2
+    gyr_dps = np.degrees(np.linalg.norm(gyr, axis=1))
+    strides = _strides(stride_peaks(gyr, fs), fs)
     out = dict.fromkeys(STATISTICS, float("nan"))
     rep = rec.report
     if rep is not None and rep.n_rows > 0:
@@ -121,13 +147,15 @@ def leg_statistics(rec: LegRecording, fs_hz: float | None = None) -> dict[str, f
     t_med = np.median([b - a for a, b in strides])
     hs = [acc_g[a : a + max(2, int(0.4 * t_med))].max() for a, _ in strides]
     out["heel_strike_g"] = float(np.median(hs))
-    out["stance_min_dps"] = float(np.median([gyr_dps[a:b].min() for a, b in strides]))
+    stance, _ = detect_stance(acc, fs, SEED_THRESHOLD_M_S2, gyr_threshold_rad_s=None)
+    mins = [gyr_dps[a:b][stance[a:b]].min() for a, b in strides if stance[a:b].any()]
+    if mins:
+        out["stance_min_dps"] = float(np.median(mins))
     # spectrum over the walking strides, joined (each stride's mean removed)
     x = np.concatenate([gyr_dps[a:b] - gyr_dps[a:b].mean() for a, b in strides])
     f, p = welch(x, fs=fs, nperseg=min(x.size, int(2 * fs)))
     c = np.cumsum(p)
     out["gyr_f95_hz"] = float(f[np.searchsorted(c, 0.95 * c[-1])])
-    stance, _ = detect_stance(rec.acc_m_s2, fs, SEED_THRESHOLD_M_S2, gyr_threshold_rad_s=None)
     out["stance_fraction"] = float(np.mean(stance[walk]))
     in_stance = stance & walk
     if in_stance.any():
