@@ -238,3 +238,62 @@ def test_negative_heel_strike_scale_exits_2_with_the_option(tmp_path, capsys, sc
     err = capsys.readouterr().err
     assert err == f"gaitcal simulate: error: --heel-strike-scale must be >= 0, got {float(scale)}\n"
     assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    ("option", "value", "says"),
+    [
+        (
+            "--sensor-height",
+            "-0.1",
+            "sensor_height_m = -0.1 m is outside its physical range 0.08 to 0.42 m",
+        ),
+        (
+            "--sensor-height",
+            "0.9",
+            "sensor_height_m = 0.9 m is outside its physical range 0.08 to 0.42 m",
+        ),
+        (
+            "--cadence",
+            "300",
+            "cadence_steps_min = 300 steps/min is outside its physical range 40 to 160",
+        ),
+        (
+            "--cadence",
+            "5",
+            "cadence_steps_min = 5 steps/min is outside its physical range 40 to 160",
+        ),
+        ("--heel-strike-scale", "9", "heel_strike_scale = 9 is outside its physical range 0 to 4"),
+    ],
+)
+def test_option_outside_its_physical_range_exits_2_naming_value_and_range(
+    tmp_path, capsys, option, value, says
+):
+    out = tmp_path / "x"
+    assert main(["simulate", option, value, "--seed", "0", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert says in err and err.count("\n") == 1
+    assert not out.exists()
+
+
+def test_gait_and_body_values_outside_their_range_are_input_errors():
+    from pipeline.errors import InputError
+    from pipeline.sim import BodyGeometry, GaitParams, SubjectParams
+
+    with pytest.raises(InputError, match=r"shank_sensor_height_m = -0.2 m .* 0.05 to 0.45 m"):
+        BodyGeometry(shank_sensor_height_m=-0.2)
+    with pytest.raises(InputError, match=r"stride_time_s = 0.3 s .* 0.6 to 3 s"):
+        SubjectParams(subject="X", stride_time_s=0.3)
+    with pytest.raises(InputError, match=r"stance_roll_deg = 40 deg .* 0 to 15 deg"):
+        GaitParams(stance_roll_deg=40.0)
+
+
+def test_sensor_height_and_cadence_options_reach_every_wearer():
+    from pipeline.sim import simulate_study
+
+    sim = simulate_study("paper", seed=0, n_trials=1, sensor_height_m=0.2, cadence_steps_min=100.0)
+    for s in sim.truth.subjects.values():
+        assert s.geometry.shank_sensor_height_m == 0.2
+        assert s.stride_time_s == pytest.approx(1.2)
+    for t in sim.truth.trials:
+        assert np.median(t.legs["left"].stride_time_s) == pytest.approx(1.2, rel=0.05)

@@ -55,6 +55,19 @@ def configure(parser: argparse.ArgumentParser) -> None:
         help="multiplies every heel-contact speed (default 1)",
     )
     parser.add_argument(
+        "--sensor-height",
+        type=float,
+        metavar="M",
+        help="every wearer's shank sensor this high above the ankle (0.08-0.42 m;"
+        " default: the preset's)",
+    )
+    parser.add_argument(
+        "--cadence",
+        type=float,
+        metavar="STEPS_MIN",
+        help="every wearer walks at this cadence (40-160 steps/min; default: the preset's)",
+    )
+    parser.add_argument(
         "--no-device-errors",
         action="store_true",
         help="ideal devices: nominal rate, no scale, bias, misalignment, quantisation or clipping",
@@ -101,6 +114,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--subjects must be at least 1, got {args.subjects}")
     if not args.heel_strike_scale >= 0.0:  # also refuses nan
         raise InputError(f"--heel-strike-scale must be >= 0, got {args.heel_strike_scale}")
+    # the other ranges (sensor height, cadence, heel strike) are simulate_study's
     sim = simulate_study(
         args.preset,
         seed=args.seed,
@@ -115,6 +129,8 @@ def run(args: argparse.Namespace) -> int:
         capture_length_m=args.capture_length,
         timestamps=args.timestamps,
         stream_defects=args.stream_defects,
+        sensor_height_m=args.sensor_height,
+        cadence_steps_min=args.cadence,
     )
     manifest = write_sim_study(sim, args.out, mocap_format=args.mocap_format, force=args.force)
     truth = sim.truth

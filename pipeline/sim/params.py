@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass, field, fields, replace
 
 from pipeline.constants import BRACELET_FS_HZ, MOCAP_FS_HZ, MOUNTS, STANDARD_GRAVITY_M_S2
+from pipeline.errors import InputError
 
 __all__ = [
     "GaitParams",
@@ -32,7 +33,44 @@ _DEG = math.pi / 180.0
 
 def _check(cond: bool, what: str) -> None:
     if not cond:
-        raise ValueError(what)
+        raise InputError(what)
+
+
+def _in_range(owner: str, name: str, value: float, lo: float, hi: float, unit: str) -> None:
+    """Refuse a value outside its physical range, naming both (an :class:`InputError`)."""
+    if not (math.isfinite(value) and lo <= value <= hi):
+        raise InputError(
+            f"{owner}.{name} = {value:g} {unit} is outside its physical range {lo:g} to"
+            f" {hi:g} {unit}"
+        )
+
+
+#: Physical ranges of gait and body values (inclusive; units in the names): what any
+#: walking adult shows, wide on purpose; a value outside is a typo or a unit slip.
+GAIT_RANGES = {
+    "step_length_sd_m": (0.0, 0.3, "m"),
+    "shank_swing_amplitude_deg": (10.0, 120.0, "deg"),
+    "ankle_swing_height_m": (0.08, 0.4, "m"),
+    "toe_clearance_m": (0.0, 0.1, "m"),
+    "circumduction_m": (0.0, 0.2, "m"),
+    "heel_contact_speed_m_s": (0.0, 2.0, "m/s"),
+    "heel_strike_sd": (0.0, 1.0, ""),
+    "angle_sd_deg": (0.0, 10.0, "deg"),
+    "lateral_offset_m": (-0.3, 0.3, "m"),
+    "lateral_sd_m": (0.0, 0.1, "m"),
+    "stance_roll_deg": (0.0, 15.0, "deg"),
+}
+GEOMETRY_RANGES = {
+    "ankle_height_m": (0.04, 0.15, "m"),
+    "heel_back_m": (0.02, 0.15, "m"),
+    "toe_pivot_m": (0.05, 0.25, "m"),
+    "toe_tip_m": (0.08, 0.35, "m"),
+    "toe_tip_height_m": (0.0, 0.06, "m"),
+    "shank_sensor_height_m": (0.05, 0.45, "m"),
+    "shank_sensor_lateral_m": (0.0, 0.1, "m"),
+    "instep_forward_m": (-0.05, 0.2, "m"),
+    "instep_up_m": (0.0, 0.1, "m"),
+}
 
 
 @dataclass(frozen=True)
@@ -114,7 +152,7 @@ class GaitParams:
     stance_roll_deg: float = 4.0
 
     def __post_init__(self) -> None:
-        _check(0.1 < self.step_length_m < 1.5, f"step_length_m out of range: {self.step_length_m}")
+        _in_range("GaitParams", "step_length_m", self.step_length_m, 0.1, 1.5, "m")
         _check(
             0.4 < self.stance_fraction < 0.9,
             f"stance_fraction out of range: {self.stance_fraction}",
@@ -138,6 +176,8 @@ class GaitParams:
         _check(self.heel_contact_speed_m_s >= 0.0, "heel_contact_speed_m_s must be >= 0")
         for f in fields(self):
             _check(math.isfinite(getattr(self, f.name)), f"{f.name} must be finite")
+        for name, (lo, hi, unit) in GAIT_RANGES.items():
+            _in_range("GaitParams", name, getattr(self, name), lo, hi, unit)
 
     def to_dict(self) -> dict:
         return {f.name: getattr(self, f.name) for f in fields(self)}
@@ -162,6 +202,10 @@ class BodyGeometry:
     shank_sensor_lateral_m: float = 0.05
     instep_forward_m: float = 0.06
     instep_up_m: float = 0.03
+
+    def __post_init__(self) -> None:
+        for name, (lo, hi, unit) in GEOMETRY_RANGES.items():
+            _in_range("BodyGeometry", name, getattr(self, name), lo, hi, unit)
 
     def to_dict(self) -> dict:
         return {f.name: getattr(self, f.name) for f in fields(self)}
@@ -203,7 +247,9 @@ class SubjectParams:
             self.paretic_side in ("left", "right", "none"),
             f"bad paretic_side {self.paretic_side!r}",
         )
-        _check(0.6 < self.stride_time_s < 3.0, f"stride_time_s out of range: {self.stride_time_s}")
+        # a stride of 0.6-3 s is a cadence of 40-200 steps/min
+        _in_range("SubjectParams", "stride_time_s", self.stride_time_s, 0.6, 3.0, "s")
+        _in_range("SubjectParams", "stride_time_sd_s", self.stride_time_sd_s, 0.0, 0.3, "s")
         _check(
             self.left.lateral_offset_m > self.right.lateral_offset_m,
             "left foot line must be left of the right one",
@@ -499,6 +545,6 @@ class TrialConfig:
             self.stand_start_s >= 0.5 and self.stand_end_s >= 0.5,
             "standing periods must be >= 0.5 s",
         )
-        _check(self.heel_strike_scale >= 0.0, "heel_strike_scale must be >= 0")
+        _in_range("TrialConfig", "heel_strike_scale", self.heel_strike_scale, 0.0, 4.0, "")
         _check(self.mocap_fs_hz > 0, "mocap_fs_hz must be positive")
         _check(not self.loop, "loop walks are not simulated (loop must be False)")

@@ -130,6 +130,25 @@ def _workers(workers: int | None, n_jobs: int) -> int:
     return max(1, min(os.cpu_count() or 1, n_jobs)) if n_jobs >= 16 else 1
 
 
+#: Physical ranges of the options (inclusive): a shank sensor between the ankle and the
+#: knee; the cadences of walking (slow hemiparetic gait to brisk walking, Oberg et al.
+#: 1993, Patterson et al. 2008, widened); a heel strike from none to four times the
+#: preset's.
+SENSOR_HEIGHT_RANGE_M = (0.08, 0.42)
+CADENCE_RANGE_STEPS_MIN = (40.0, 160.0)
+HEEL_STRIKE_SCALE_RANGE = (0.0, 4.0)
+
+
+def _option_in_range(name: str, value: float, bounds: tuple[float, float], unit: str) -> None:
+    lo, hi = bounds
+    v = float(value)
+    if not (np.isfinite(v) and lo <= v <= hi):
+        raise InputError(
+            f"{name} = {v:g}{' ' + unit if unit else ''} is outside its physical range"
+            f" {lo:g} to {hi:g}{' ' + unit if unit else ''}"
+        )
+
+
 def simulate_study(
     preset: str = "paper",
     *,
@@ -146,6 +165,8 @@ def simulate_study(
     timestamps: bool = False,
     stream_defects: bool = False,
     workers: int | None = None,
+    sensor_height_m: float | None = None,
+    cadence_steps_min: float | None = None,
 ) -> SimStudy:
     """Simulate a whole study.
 
@@ -176,6 +197,12 @@ def simulate_study(
         Write host time stamps (latency and jitter of :data:`HOST_TIMESTAMPS`).
     stream_defects:
         Lose and duplicate rare samples (:data:`STREAM_DEFECTS`).
+    sensor_height_m:
+        Every wearer's shank sensor this high above the ankle (default: the preset's);
+        :data:`SENSOR_HEIGHT_RANGE_M`.
+    cadence_steps_min:
+        Every wearer walks at this cadence (their stride time ``120 / cadence``; default:
+        the preset's); :data:`CADENCE_RANGE_STEPS_MIN`.
     workers:
         Processes simulating subjects in parallel (default: the CPU count for cohorts of
         16 subjects or more, else 1). The result does not depend on it: every subject
@@ -205,6 +232,13 @@ def simulate_study(
         raise InputError(f"walk length must be between 2 and 100 m, got {walk_length_m}")
     if capture_length_m <= 0:
         raise InputError(f"capture length must be positive, got {capture_length_m}")
+    _option_in_range("heel_strike_scale", heel_strike_scale, HEEL_STRIKE_SCALE_RANGE, "")
+    if sensor_height_m is not None:
+        _option_in_range("sensor_height_m", sensor_height_m, SENSOR_HEIGHT_RANGE_M, "m")
+    if cadence_steps_min is not None:
+        _option_in_range(
+            "cadence_steps_min", cadence_steps_min, CADENCE_RANGE_STEPS_MIN, "steps/min"
+        )
     base = TrialConfig(
         walk_length_m=walk_length_m,
         mount=mount,
@@ -230,6 +264,21 @@ def simulate_study(
     else:
         subjects = [cohort_subject(i, np.random.default_rng(st[0])) for i, st in enumerate(streams)]
         pairs = [cohort_devices(i, np.random.default_rng(st[1])) for i, st in enumerate(streams)]
+    if sensor_height_m is not None:
+        subjects = [
+            replace(s, geometry=replace(s.geometry, shank_sensor_height_m=float(sensor_height_m)))
+            for s in subjects
+        ]
+    if cadence_steps_min is not None:
+        t_new = 120.0 / float(cadence_steps_min)
+        subjects = [
+            replace(
+                s,
+                stride_time_s=t_new,
+                stride_time_sd_s=s.stride_time_sd_s * t_new / s.stride_time_s,
+            )
+            for s in subjects
+        ]
     sims: list[SimTrial] = []
     devices: dict[str, DeviceParams] = {}
     jobs = []
@@ -263,6 +312,8 @@ def simulate_study(
         capture_length_m=capture_length_m,
         timestamps=timestamps,
         stream_defects=stream_defects,
+        sensor_height_m=sensor_height_m,
+        cadence_steps_min=cadence_steps_min,
     )
     truth = StudyTruth(
         preset=preset,
