@@ -23,13 +23,13 @@ the angular rate in the lab frame from the relative rotation of the frames eithe
 of each frame. It is low-passed (second-order Butterworth, zero phase, ``lowpass_hz``)
 within each run of valid frames. A mid-swing peak counts when it reaches
 ``rel_height`` times the recording's robust peak level (the 99th percentile of the rate)
-and at least ``min_peak_rad_s``, and when the plate then moves forward at least
-``swing_speed_ratio`` times the walking speed (its mean speed over the run). A segment
-in swing covers a stride length in the swing time, at about 2.5 times the walking speed
-(over 2.6 times for a paretic leg with its longer stance), while in stance it is slower
-than the body. The gate rejects rotations in stance, such as the backward rotation of
-the shank in a hyperextending paretic knee, that can reach the height of a swing peak.
-The crossing must come within ``max_search_s`` of its peak. Every parameter is in seconds, Hz or relative and is the same for every subject.
+and at least ``min_peak_rad_s``, and when it lies in a swing: outside every stance of
+the plate's speed (:func:`mocap_stances`; the plate is fast in swing, slow in stance,
+wherever on the shank it sits). The gate rejects rotations in stance, such as the
+backward rotation of the shank in a hyperextending paretic knee, that can reach the
+height of a swing peak. (A gate on the plate's forward speed against the walking speed
+failed for a plate high on the shank, which moves little faster than the body in
+mid-swing: 1.0-1.1 times at 0.38 m above the ankle.) The crossing must come within ``max_search_s`` of its peak. Every parameter is in seconds, Hz or relative and is the same for every subject.
 """
 
 from __future__ import annotations
@@ -157,7 +157,6 @@ def mocap_contacts(
     min_peak_rad_s: float = 1.0,
     min_interval_s: float = 0.5,
     max_search_s: float = 0.4,
-    swing_speed_ratio: float = 1.5,
 ) -> MocapEvents:
     """Initial contacts of one leg from its plate (see the module for the rule).
 
@@ -175,9 +174,6 @@ def mocap_contacts(
         Mid-swing peaks of one leg are at least this far apart.
     max_search_s:
         The crossing comes at most this long after its peak.
-    swing_speed_ratio:
-        At a mid-swing peak the plate's forward speed is at least this multiple of the
-        walking speed.
     """
     direction = walk_direction(track)
     empty = np.zeros(0)
@@ -205,6 +201,11 @@ def mocap_contacts(
         )
     level = np.percentile(w[fin], 99)
     height = max(rel_height * level, min_peak_rad_s)
+    # a mid-swing peak lies in a swing: outside the stances of the plate's speed
+    stances = mocap_stances(track, lowpass_hz=lowpass_hz)
+    in_stance = np.zeros(track.n_frames, dtype=bool)
+    for a, b in zip(stances.start_s, stances.end_s, strict=True):
+        in_stance |= (track.time_s >= a) & (track.time_s <= b)
     dist = max(1, int(round(min_interval_s * track.fs_hz)))
     t = track.time_s
     times, run_ids = [], []
@@ -213,9 +214,7 @@ def mocap_contacts(
         if ws.size < 3:
             continue
         peaks, _ = signal.find_peaks(ws, height=height, distance=dist)
-        fwd = _forward_speed(track, direction, s, e, lowpass_hz)
-        walk = (track.position_m[e - 1] - track.position_m[s]) @ direction / (t[e - 1] - t[s])
-        peaks = peaks[fwd[peaks] >= swing_speed_ratio * max(walk, 0.0)]
+        peaks = peaks[~in_stance[s + peaks]]
         for p in peaks:
             after = np.flatnonzero((ws[p:-1] > 0) & (ws[p + 1 :] <= 0))
             if after.size == 0:
@@ -294,6 +293,7 @@ def mocap_stances(
     lowpass_hz: float = 8.0,
     swing_ratio: float = 0.5,
     min_swing_s: float = 0.08,
+    min_stance_s: float = 0.15,
     slow_window_s: float = 0.1,
     slow_speed_m_s: float = 0.03,
 ) -> MocapStances:
@@ -313,8 +313,10 @@ def mocap_stances(
         Zero-phase low-pass of the speed.
     swing_ratio:
         A swing is where the speed exceeds this fraction of its 99th percentile.
-    min_swing_s:
-        Shortest swing.
+    min_swing_s, min_stance_s:
+        Shortest swing; shortest stance (a shorter lull between two fast stretches is
+        part of a swing: a plate high on the shank slows in mid-swing, where the shank
+        turns about the knee).
     slow_window_s, slow_speed_m_s:
         The stance's slow frames: within ``slow_window_s`` of its slowest frame and at
         most ``slow_speed_m_s`` faster than it (the foot flat, not the rockers).
@@ -335,6 +337,7 @@ def mocap_stances(
         )
     level = swing_ratio * np.percentile(speed[fin], 99)
     min_len = max(1, int(round(min_swing_s * track.fs_hz)))
+    min_stance = max(2, int(round(min_stance_s * track.fs_hz)))
     if pivot:  # the shank turns through stance: a wider window to fix its pivot
         slow_window_s, slow_speed_m_s = PIVOT_WINDOW
     half = max(1, int(round(slow_window_s * track.fs_hz)))
@@ -343,7 +346,7 @@ def mocap_stances(
         sw = [(a, b) for a, b in runs(speed[s:e] > level) if b - a >= min_len]
         bounds = [0] + [x for ab in sw for x in ab] + [e - s]
         for a, b in zip(bounds[0::2], bounds[1::2], strict=True):
-            if b - a < 2:
+            if b - a < min_stance:  # a lull in a swing (a plate high on the shank)
                 continue
             j = a + int(np.argmin(speed[s + a : s + b]))
             spans.append((s + a, s + b - 1, s + j))

@@ -16,6 +16,10 @@
       dorsiflexion, 6 cm circumduction and softer heel strikes on the paretic side, about
       twice the healthy variability (Balasubramanian et al. 2009).
 
+    Geometry: the healthy subject's bracelet sits 0.31 m above the ankle, the survivor's
+    0.24 m (assumed: the seed does not say; neither is the runtime's 0.28 m default pivot
+    radius, which the estimate per bout must find).
+
     Device pair: the left bracelet behaves like a crystal-clocked board (rate +20 ppm,
     scale errors <= 0.4 %, small biases); the right one like a cheap wireless board whose
     clock runs 0.40 % slow (the real x-io NGIMU in ``shared/data`` runs 0.44 % slow:
@@ -30,7 +34,9 @@
 ``cohort``
     ``n_subjects`` wearers, alternately healthy and hemiparetic, each with their own
     bracelet pair; gait parameters drawn per subject (hemiparetic ones scaled by a drawn
-    severity), paretic side random, device errors drawn from the ranges of the package
+    severity), paretic side random, the body and the bracelet's height drawn
+    (:func:`cohort_geometry`), how still each leg's stance is drawn (its stance roll),
+    device errors drawn from the ranges of the package
     docstring (half of the boards crystal-clocked, half cheap).
 """
 
@@ -40,9 +46,16 @@ import math
 
 import numpy as np
 
-from .params import DeviceParams, GaitParams, SubjectParams
+from .params import BodyGeometry, DeviceParams, GaitParams, SubjectParams
 
-__all__ = ["paper_subjects", "paper_devices", "cohort_subject", "cohort_devices", "PRESETS"]
+__all__ = [
+    "paper_subjects",
+    "paper_devices",
+    "cohort_subject",
+    "cohort_devices",
+    "cohort_geometry",
+    "PRESETS",
+]
 
 PRESETS = ("paper", "cohort")
 _G = 9.80665
@@ -60,6 +73,7 @@ def paper_subjects() -> tuple[SubjectParams, SubjectParams]:
         stride_time_sd_s=0.02,
         left=GaitParams(step_length_m=0.66, lateral_offset_m=0.05),
         right=GaitParams(step_length_m=0.66, lateral_offset_m=-0.05),
+        geometry=BodyGeometry(shank_sensor_height_m=0.31),
     )
     non_paretic = GaitParams(
         step_length_m=0.45,
@@ -107,6 +121,7 @@ def paper_subjects() -> tuple[SubjectParams, SubjectParams]:
         stride_time_sd_s=0.06,
         left=non_paretic,
         right=paretic,
+        geometry=BodyGeometry(shank_sensor_height_m=0.24),
     )
     return healthy, stroke
 
@@ -159,14 +174,16 @@ def cohort_subject(index: int, rng: np.random.Generator) -> SubjectParams:
                 * _n(rng, 0.05, 0.01, 0.03, 0.08),
             )
 
+        left, right = leg("left", 1.0), leg("right", -1.0)
         return SubjectParams(
             subject=sid,
             group="healthy",
             paretic_side="none",
             stride_time_s=t,
             stride_time_sd_s=0.02 * t,
-            left=leg("left", 1.0),
-            right=leg("right", -1.0),
+            left=_with_stance_roll(left, rng),
+            right=_with_stance_roll(right, rng),
+            geometry=cohort_geometry(rng),
         )
     sev = float(rng.uniform(0.2, 1.0))
     paretic_side = "left" if rng.random() < 0.5 else "right"
@@ -230,8 +247,40 @@ def cohort_subject(index: int, rng: np.random.Generator) -> SubjectParams:
         paretic_side=paretic_side,
         stride_time_s=t,
         stride_time_sd_s=t * (0.03 + 0.03 * sev),
-        left=left,
-        right=right,
+        left=_with_stance_roll(left, rng),
+        right=_with_stance_roll(right, rng),
+        geometry=cohort_geometry(rng),
+    )
+
+
+def _with_stance_roll(g: GaitParams, rng: np.random.Generator) -> GaitParams:
+    """How still a wearer's stance is: the stance roll drawn per leg (assumed 4 +- 1.5
+    deg, 1-8 deg)."""
+    from dataclasses import replace
+
+    return replace(g, stance_roll_deg=_n(rng, 4.0, 1.5, 1.0, 8.0))
+
+
+def cohort_geometry(rng: np.random.Generator) -> BodyGeometry:
+    """A wearer's body and where the bracelet sits, drawn after the gait values (so they
+    keep their draws). Shank sensor 0.27 +- 0.05 m above the ankle (0.16-0.38 m: a
+    bracelet anywhere from just above the ankle to below the calf; assumed); the foot's
+    lengths scaled together by 1 +- 0.07 (0.85-1.15; adult foot length SD about 7 %,
+    assumed of the order of anthropometric tables) and the ankle height by 1 +- 0.1."""
+    h = _n(rng, 0.27, 0.05, 0.16, 0.38)
+    k = _n(rng, 1.0, 0.07, 0.85, 1.15)
+    a = _n(rng, 1.0, 0.1, 0.8, 1.2)
+    base = BodyGeometry()
+    return BodyGeometry(
+        ankle_height_m=base.ankle_height_m * a,
+        heel_back_m=base.heel_back_m * k,
+        toe_pivot_m=base.toe_pivot_m * k,
+        toe_tip_m=base.toe_tip_m * k,
+        toe_tip_height_m=base.toe_tip_height_m,
+        shank_sensor_height_m=h,
+        shank_sensor_lateral_m=base.shank_sensor_lateral_m,
+        instep_forward_m=base.instep_forward_m * k,
+        instep_up_m=base.instep_up_m,
     )
 
 
