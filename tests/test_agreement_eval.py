@@ -146,9 +146,10 @@ def test_truth_file_statistics_equal_the_mocaps_read_from_files(sim, tmp_path):
         for side, link in t.mocap_links.items():
             lt = tt.legs[side]
             track = plate_track(t.mocap, link.markers)
-            r = reference_strides(
-                track, lt.ic_time_s[:-1] + link.offset_s, lt.ic_time_s[1:] + link.offset_s
-            )
+            # the truth's contacts on the mocap clock: at the true offset (the manifest's
+            # is off by the simulated synchronisation error)
+            off = tt.mocap_offset_s
+            r = reference_strides(track, lt.ic_time_s[:-1] + off, lt.ic_time_s[1:] + off)
             # every stride the truth says is seen whole by all four markers is captured
             assert not (lt.stride_in_capture & ~r.captured).any()
             n_truth_capture += int(lt.stride_in_capture.sum())
@@ -245,10 +246,14 @@ def test_clock_rate_from_the_mocap_removes_the_devices_rate_error(sim, perfect, 
     for _, ms in perfect:
         for m in ms.values():
             assert m.fs_source == "nominal" and m.clock.fs_source == "xcorr"
-            assert m.clock.offset_source == "manifest"
-            # the rate is found to 1e-4 from some 2-4 s of plate motion (the right
-            # device is 4e-3 slow)
-            assert abs(m.clock.fs_hz / truth_fs[m.device] - 1) < 1e-4
+            # the manifest's offset (off by the simulated sync error) refined with the rate
+            assert m.clock.offset_source == "manifest+xcorr"
+            # the rate is found to 1e-3 from some 2-4 s of plate motion (the right
+            # device is 4e-3 slow). Loosened from 1e-4 (issue 16): with the simulated
+            # synchronisation error (SD 5 ms) offset and rate trade off over so short a
+            # capture; measured up to 4.7e-4 fitted jointly (8e-4 with the offset held at
+            # the manifest's, 6e-5 at the true offset)
+            assert abs(m.clock.fs_hz / truth_fs[m.device] - 1) < 1e-3
     # the reference is read between the mocap's own stances, so mapping at the nominal
     # rate (0.4 % off on the right device) no longer moves it (it moved the mean by more
     # than 2 mm when the reference was read at the IMU's mapped instants)

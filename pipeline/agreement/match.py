@@ -7,8 +7,10 @@ For one leg of one trial (:func:`match_leg`):
    (:class:`pipeline.agreement.clock.ClockMap`). The offset comes from the manifest,
    or from cross-correlation (``offset="xcorr"``, or when the manifest gives none). The
    rate is the leg's (the rate it was processed with) or the rate that best aligns the
-   IMU's angular rate with the plate's. With ``clock="auto"`` (the default), the
-   alignment rate is used when the leg ran on its nominal rate. A wrong rate
+   IMU's angular rate with the plate's (fitted together with the offset, within
+   ``OFFSET_CHECK_S`` of the manifest's: offset source ``manifest+xcorr``). With
+   ``clock="auto"`` (the default), the alignment rate is used when the leg ran on its
+   nominal rate. A wrong rate
    stretches the mapping: at a 0.4 % rate error, each stride's reference is read over a
    window 4 ms too long or short, which moves it by 0.4 % of its length, half the
    IMU's own error from that rate. That would make the reference follow the device
@@ -302,9 +304,12 @@ def _leg_clock(
                 )
         sync = glob
     if fit_rate:
-        rate = cross_correlate(gyr, fs, track, fixed_offset_s=off)
+        # offset and rate together, the offset within OFFSET_CHECK_S of the manifest's:
+        # with the offset held, its synchronisation error (a few ms) would bend the rate
+        # (by 3e-4 for 5 ms over a 15 s trial, measured on the simulator)
+        rate = cross_correlate(gyr, fs, track, around_s=off, window_s=OFFSET_CHECK_S, fit_rate=True)
         if rate is not None and rate.peak >= 0.7:
-            return ClockMap(off, rate.fs_hz, "manifest", "xcorr"), rate, notes
+            return ClockMap(rate.offset_s, rate.fs_hz, "manifest+xcorr", "xcorr"), rate, notes
         notes.append(
             "the clock rate could not be aligned on the mocap (weak correlation):"
             " the leg's own rate maps its samples"

@@ -503,6 +503,12 @@ class TrialConfig:
         Mocap keeps recording this long after the IMU's last sample.
     marker_noise_m:
         SD of the marker position noise per coordinate.
+    mocap_sync_sd_s:
+        SD of the synchronisation error: the offset the manifest states is the true one
+        plus a draw of this SD (with noise on).
+    marker_gap_rate_hz, marker_gap_max_s:
+        Occlusions of single markers (with noise on): per marker and second of capture,
+        each 20 ms to ``marker_gap_max_s`` long.
     plate_half_size_m:
         The four plate markers sit at (+-h, +-h, 0) in the plate (sensor) frame.
     noise, device_errors:
@@ -526,6 +532,9 @@ class TrialConfig:
     mocap_offset_s: float = 0.5
     mocap_tail_s: float = 0.2
     marker_noise_m: float = 0.0004
+    mocap_sync_sd_s: float = 0.0
+    marker_gap_rate_hz: float = 0.0
+    marker_gap_max_s: float = 0.25
     plate_half_size_m: float = 0.04
     noise: bool = True
     device_errors: bool = True
@@ -547,4 +556,7 @@ class TrialConfig:
         )
         _in_range("TrialConfig", "heel_strike_scale", self.heel_strike_scale, 0.0, 4.0, "")
         _check(self.mocap_fs_hz > 0, "mocap_fs_hz must be positive")
+        _in_range("TrialConfig", "mocap_sync_sd_s", self.mocap_sync_sd_s, 0.0, 0.05, "s")
+        _in_range("TrialConfig", "marker_gap_rate_hz", self.marker_gap_rate_hz, 0.0, 5.0, "Hz")
+        _in_range("TrialConfig", "marker_gap_max_s", self.marker_gap_max_s, 0.02, 2.0, "s")
         _check(not self.loop, "loop walks are not simulated (loop must be False)")

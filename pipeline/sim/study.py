@@ -21,6 +21,12 @@ __all__ = ["SimStudy", "StudyTruth", "simulate_study", "STREAM_DEFECTS"]
 #: assumed, of the order seen in the real NGIMU file (a few duplicated rows and gaps in
 #: some 10^4 rows).
 STREAM_DEFECTS = {"drop_probability": 2e-4, "duplicate_probability": 5e-4}
+#: The lab in every preset (with noise on): the manifest's mocap offset is off by a draw
+#: of this SD (s; assumed: a lab synchronises to about a frame; the real PyShoe Vicon
+#: track lags its IMU by 5-15 ms), and single markers drop out this often per second
+#: (assumed), each for 20-250 ms.
+MOCAP_SYNC_SD_S = 0.005
+MARKER_GAP_RATE_HZ = 0.1
 #: Host time stamps with ``timestamps``: latency (s) and uniform jitter width (s), assumed
 #: (a wireless link delivering to a laptop).
 HOST_TIMESTAMPS = {"timestamp_latency_s": 0.004, "timestamp_jitter_s": 0.002}
@@ -240,6 +246,8 @@ def simulate_study(
             "cadence_steps_min", cadence_steps_min, CADENCE_RANGE_STEPS_MIN, "steps/min"
         )
     base = TrialConfig(
+        mocap_sync_sd_s=MOCAP_SYNC_SD_S,
+        marker_gap_rate_hz=MARKER_GAP_RATE_HZ,
         walk_length_m=walk_length_m,
         mount=mount,
         floor=floor,

@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from pipeline.types import LegRecording, MocapLink, ReadReport, Trial
+from pipeline.types import LegRecording, MocapLink, MocapRecording, ReadReport, Trial
 
 from ._rotation import matrix_to_quat
 from .device import DeviceOutput, apply_device, misalignment_matrix, sample_times_s
@@ -57,7 +57,8 @@ class LegTruth:
     stride_time_s, stance_time_s, swing_time_s:
         ``(n_ic - 1,)`` per stride.
     stride_in_capture:
-        ``(n_ic - 1,)`` all four plate markers seen in every mocap frame of the stride.
+        ``(n_ic - 1,)`` the plate inside the capture volume and at least three of its
+        markers not occluded in every mocap frame of the stride.
     min_toe_clearance_m:
         ``(n_ic,)`` lowest toe-tip height in mid-swing before each contact.
     model:
@@ -211,6 +212,23 @@ def _leg_recording(
     )
 
 
+def _with_marker_gaps(
+    mocap: MocapRecording, config: TrialConfig, rng: np.random.Generator
+) -> MocapRecording:
+    """Occlude single markers now and then (:attr:`TrialConfig.marker_gap_rate_hz`)."""
+    if config.marker_gap_rate_hz <= 0.0:
+        return mocap
+    pos = mocap.positions_m.copy()
+    n_frames, n_markers = pos.shape[:2]
+    dur_s = n_frames / mocap.fs_hz
+    for m in range(n_markers):
+        for _ in range(int(rng.poisson(config.marker_gap_rate_hz * dur_s))):
+            start = int(rng.integers(0, n_frames))
+            length = int(round(rng.uniform(0.02, config.marker_gap_max_s) * mocap.fs_hz))
+            pos[start : start + max(1, length), m] = np.nan
+    return replace(mocap, positions_m=pos)
+
+
 def simulate_trial(
     subject: SubjectParams,
     devices: Mapping[str, DeviceParams],
@@ -257,6 +275,14 @@ def simulate_trial(
         legs[side] = _leg_recording(out, side, subject.subject, config.trial, dev, config.mount)
         t_last = max(t_last, t[-1])
     mocap, tracks = record_mocap(models, t_last, config, rng_mocap, noise=config.noise)
+    # the lab's imperfections, from their own stream (the draws above keep theirs)
+    (rng_lab,) = rng.spawn(1)
+    offset_stated = config.mocap_offset_s
+    if config.noise:
+        offset_stated += float(
+            np.clip(config.mocap_sync_sd_s * rng_lab.standard_normal(), -0.05, 0.05)
+        )
+        mocap = _with_marker_gaps(mocap, config, rng_lab)
     mfs = config.mocap_fs_hz
     for side in ("left", "right"):
         lp = plan.legs[side]
@@ -271,7 +297,11 @@ def simulate_trial(
         row_t = out.sample_index / dev.fs_effective_hz
         pos = np.clip(np.searchsorted(row_t, ic), 1, row_t.size - 1)
         ic_row = np.where(np.abs(row_t[pos - 1] - ic) <= np.abs(row_t[pos] - ic), pos - 1, pos)
-        vis = tracks[side].visible.all(axis=1)
+        names = marker_names(side)
+        cols = [mocap.marker_names.index(m) for m in names]
+        seen = tracks[side].visible & np.isfinite(mocap.positions_m[:, cols]).all(axis=2)
+        # the plate's pose needs three markers (a fourth occluded one is rebuilt)
+        vis = tracks[side].visible.all(axis=1) & (seen.sum(axis=1) >= 3)
         j0 = np.floor((ic[:-1] + config.mocap_offset_s) * mfs).astype(int)
         j1 = np.ceil((ic[1:] + config.mocap_offset_s) * mfs).astype(int)
         inside = np.array(
@@ -311,7 +341,7 @@ def simulate_trial(
             model=model,
         )
     links = {
-        side: MocapLink(markers=marker_names(side), offset_s=config.mocap_offset_s)
+        side: MocapLink(markers=marker_names(side), offset_s=offset_stated)
         for side in ("left", "right")
     }
     trial = Trial(
