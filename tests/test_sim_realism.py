@@ -260,17 +260,17 @@ def sim_statistics_paper():
 
 #: (mount, subject, statistic) -> the value measured when the simulator missed the range.
 KNOWN_MISSES: dict[tuple[str, str, str], str] = {
-    ("shank", "H01", "acc_p99_g"): "measured left 5.006, right 4.826, real 1.808-2.457",
-    ("shank", "H01", "heel_strike_g"): "measured left 3.274, right 3.225, real 2.205-2.76",
-    ("shank", "H01", "stance_fraction"): "measured left 0.1524, right 0.1573, real 0.238-0.2682",
-    ("shank", "H01", "stance_rate_dps"): "measured left 37.58, right 35.04, real 39.31-45.65",
-    ("shank", "S01", "acc_p99_g"): "measured left 3.169, real 1.808-2.457",
-    ("shank", "S01", "heel_strike_g"): "measured left 3.133, right 2.046, real 2.205-2.76",
+    ("shank", "H01", "acc_p99_g"): "measured left 5.187, right 5.037, real 1.808-2.457",
+    ("shank", "H01", "heel_strike_g"): "measured left 3.262, right 3.212, real 2.205-2.76",
+    ("shank", "H01", "stance_fraction"): "measured left 0.1484, right 0.1534, real 0.238-0.2682",
+    ("shank", "H01", "stance_rate_dps"): "measured left 37.17, right 34.75, real 39.31-45.65",
+    ("shank", "S01", "acc_p99_g"): "measured left 3.145, real 1.808-2.457",
+    ("shank", "S01", "heel_strike_g"): "measured left 3.137, right 2.049, real 2.205-2.76",
     ("shank", "S01", "gyr_max_dps"): "measured left 359.6, right 225.2, real 459.9-508.1",
     ("shank", "S01", "gyr_f95_hz"): "measured right 3.5, real 4-8",
     ("shank", "S01", "stance_min_dps"): "measured left 18.76, right 13.36, real 26.85-32.69",
-    ("shank", "S01", "stance_fraction"): "measured left 0.3188, right 0.3313, real 0.238-0.2682",
-    ("shank", "S01", "stance_rate_dps"): "measured left 27.92, right 23.17, real 39.31-45.65",
+    ("shank", "S01", "stance_fraction"): "measured left 0.3191, right 0.333, real 0.238-0.2682",
+    ("shank", "S01", "stance_rate_dps"): "measured left 27.97, right 23.16, real 39.31-45.65",
     ("foot", "S01", "gyr_max_dps"): "measured right 284, real 402.2-1749",
     ("foot", "S01", "gyr_f95_hz"): "measured left 4.5, right 4, real 5-19",
 }
