@@ -23,13 +23,13 @@ the angular rate in the lab frame from the relative rotation of the frames eithe
 of each frame. It is low-passed (second-order Butterworth, zero phase, ``lowpass_hz``)
 within each run of valid frames. A mid-swing peak counts when it reaches
 ``rel_height`` times the recording's robust peak level (the 99th percentile of the rate)
-and at least ``min_peak_rad_s``, and when the plate then moves forward at least
-``swing_speed_ratio`` times the walking speed (its mean speed over the run). A segment
-in swing covers a stride length in the swing time, at about 2.5 times the walking speed
-(over 2.6 times for a paretic leg with its longer stance), while in stance it is slower
-than the body. The gate rejects rotations in stance, such as the backward rotation of
-the shank in a hyperextending paretic knee, that can reach the height of a swing peak.
-The crossing must come within ``max_search_s`` of its peak. Every parameter is in seconds, Hz or relative and is the same for every subject.
+and at least ``min_peak_rad_s``, and when it lies in a swing: outside every stance of
+the plate's speed (:func:`mocap_stances`; the plate is fast in swing, slow in stance,
+wherever on the shank it sits). The gate rejects rotations in stance, such as the
+backward rotation of the shank in a hyperextending paretic knee, that can reach the
+height of a swing peak. (A gate on the plate's forward speed against the walking speed
+failed for a plate high on the shank, which moves little faster than the body in
+mid-swing: 1.0-1.1 times at 0.38 m above the ankle.) The crossing must come within ``max_search_s`` of its peak. Every parameter is in seconds, Hz or relative and is the same for every subject.
 """
 
 from __future__ import annotations
@@ -157,7 +157,6 @@ def mocap_contacts(
     min_peak_rad_s: float = 1.0,
     min_interval_s: float = 0.5,
     max_search_s: float = 0.4,
-    swing_speed_ratio: float = 1.5,
 ) -> MocapEvents:
     """Initial contacts of one leg from its plate (see the module for the rule).
 
@@ -175,9 +174,6 @@ def mocap_contacts(
         Mid-swing peaks of one leg are at least this far apart.
     max_search_s:
         The crossing comes at most this long after its peak.
-    swing_speed_ratio:
-        At a mid-swing peak the plate's forward speed is at least this multiple of the
-        walking speed.
     """
     direction = walk_direction(track)
     empty = np.zeros(0)
@@ -205,6 +201,11 @@ def mocap_contacts(
         )
     level = np.percentile(w[fin], 99)
     height = max(rel_height * level, min_peak_rad_s)
+    # a mid-swing peak lies in a swing: outside the stances of the plate's speed
+    stances = mocap_stances(track, lowpass_hz=lowpass_hz)
+    in_stance = np.zeros(track.n_frames, dtype=bool)
+    for a, b in zip(stances.start_s, stances.end_s, strict=True):
+        in_stance |= (track.time_s >= a) & (track.time_s <= b)
     dist = max(1, int(round(min_interval_s * track.fs_hz)))
     t = track.time_s
     times, run_ids = [], []
@@ -213,9 +214,7 @@ def mocap_contacts(
         if ws.size < 3:
             continue
         peaks, _ = signal.find_peaks(ws, height=height, distance=dist)
-        fwd = _forward_speed(track, direction, s, e, lowpass_hz)
-        walk = (track.position_m[e - 1] - track.position_m[s]) @ direction / (t[e - 1] - t[s])
-        peaks = peaks[fwd[peaks] >= swing_speed_ratio * max(walk, 0.0)]
+        peaks = peaks[~in_stance[s + peaks]]
         for p in peaks:
             after = np.flatnonzero((ws[p:-1] > 0) & (ws[p + 1 :] <= 0))
             if after.size == 0:
@@ -231,3 +230,162 @@ def mocap_contacts(
     start = times_a[:-1][same]
     end = times_a[1:][same]
     return MocapEvents(times_a, run_a, start, end, end - start, direction)
+
+
+#: The shank's slow frames: within this of its slowest frame and this much faster (s, m/s).
+PIVOT_WINDOW = (0.2, 0.3)
+
+STANCE_RULE = (
+    "stance between swings of the plate's speed (over half its 99th percentile); the stance"
+    " point at its slowest frames (the foot's plate centre; on the shank the point of the"
+    " plate that stays fixed there: the ankle it pivots about)"
+)
+
+
+@dataclass(frozen=True)
+class MocapStances:
+    """The stances of one leg found in its plate's motion alone, and a footprint in each.
+
+    Attributes
+    ----------
+    start_s, end_s:
+        ``(k,)`` each stance's first and last frame time (mocap clock): the frames
+        between two swings of the plate.
+    event_s:
+        ``(k,)`` the stance's slowest frame (foot flat, mid-stance).
+    point_m:
+        ``(k, 3)`` its footprint, lab frame (see :data:`STANCE_RULE`).
+    run:
+        ``(k,)`` the run of valid frames it lies in.
+    pivot_plate_m:
+        ``(3,)`` the fixed point in the plate frame (zeros on a foot or without
+        orientation).
+    rule:
+        The rule, in words.
+    """
+
+    start_s: np.ndarray
+    end_s: np.ndarray
+    event_s: np.ndarray
+    point_m: np.ndarray
+    run: np.ndarray
+    pivot_plate_m: np.ndarray
+    rule: str = STANCE_RULE
+
+    @property
+    def n(self) -> int:
+        return int(self.event_s.size)
+
+    def index(self, t_s: np.ndarray, tolerance_s: float) -> np.ndarray:
+        """``(m,)`` the stance each time lies in (or within ``tolerance_s`` of), else -1."""
+        t = np.asarray(t_s, dtype=np.float64)
+        out = np.full(t.shape, -1, dtype=np.int64)
+        for k in range(self.n):
+            inside = (t >= self.start_s[k] - tolerance_s) & (t <= self.end_s[k] + tolerance_s)
+            out[inside & (out < 0)] = k
+        return out
+
+
+def mocap_stances(
+    track: PlateTrack,
+    *,
+    pivot: bool = False,
+    lowpass_hz: float = 8.0,
+    swing_ratio: float = 0.5,
+    min_swing_s: float = 0.08,
+    min_stance_s: float = 0.15,
+    slow_window_s: float = 0.1,
+    slow_speed_m_s: float = 0.03,
+) -> MocapStances:
+    """Stances and footprints of one leg from its plate alone (no IMU, no walk direction).
+
+    Works on straight walks, loops and turns alike: only the plate's speed is used.
+
+    Parameters
+    ----------
+    track:
+        The plate (:func:`pipeline.agreement.reference.plate_track`).
+    pivot:
+        Find the point fixed in the plate frame that stays still through the stances
+        (the shank's ankle; needs the plate's orientation): one least-squares fit over
+        every stance's slow frames; else the reference point itself (a foot's plate).
+    lowpass_hz:
+        Zero-phase low-pass of the speed.
+    swing_ratio:
+        A swing is where the speed exceeds this fraction of its 99th percentile.
+    min_swing_s, min_stance_s:
+        Shortest swing; shortest stance (a shorter lull between two fast stretches is
+        part of a swing: a plate high on the shank slows in mid-swing, where the shank
+        turns about the knee).
+    slow_window_s, slow_speed_m_s:
+        The stance's slow frames: within ``slow_window_s`` of its slowest frame and at
+        most ``slow_speed_m_s`` faster than it (the foot flat, not the rockers).
+    """
+    n = track.n_frames
+    t = track.time_s
+    speed = np.full(n, np.nan)
+    for s, e in runs(track.valid):
+        if e - s < 8:
+            continue
+        v = np.linalg.norm(np.gradient(track.position_m[s:e], t[s:e], axis=0), axis=1)
+        speed[s:e] = _lowpass(v, track.fs_hz, min(lowpass_hz, 0.45 * track.fs_hz))
+    fin = np.isfinite(speed)
+    empty = np.zeros(0)
+    if not fin.any():
+        return MocapStances(
+            empty, empty, empty, np.zeros((0, 3)), np.zeros(0, np.int64), np.zeros(3)
+        )
+    level = swing_ratio * np.percentile(speed[fin], 99)
+    min_len = max(1, int(round(min_swing_s * track.fs_hz)))
+    min_stance = max(2, int(round(min_stance_s * track.fs_hz)))
+    if pivot:  # the shank turns through stance: a wider window to fix its pivot
+        slow_window_s, slow_speed_m_s = PIVOT_WINDOW
+    half = max(1, int(round(slow_window_s * track.fs_hz)))
+    spans, run_ids, slow = [], [], []
+    for r, (s, e) in enumerate(runs(fin)):
+        sw = [(a, b) for a, b in runs(speed[s:e] > level) if b - a >= min_len]
+        bounds = [0] + [x for ab in sw for x in ab] + [e - s]
+        for a, b in zip(bounds[0::2], bounds[1::2], strict=True):
+            if b - a < min_stance:  # a lull in a swing (a plate high on the shank)
+                continue
+            j = a + int(np.argmin(speed[s + a : s + b]))
+            spans.append((s + a, s + b - 1, s + j))
+            run_ids.append(r)
+            lo, hi = max(a, j - half), min(b, j + half + 1)
+            near = np.arange(s + lo, s + hi)
+            slow.append(near[speed[near] <= speed[s + j] + slow_speed_m_s])
+    k = len(spans)
+    if k == 0:
+        return MocapStances(
+            empty, empty, empty, np.zeros((0, 3)), np.zeros(0, np.int64), np.zeros(3)
+        )
+    r_plate = np.zeros(3)
+    have_rot = all(np.isfinite(track.rotation[idx]).all() for idx in slow)
+    if pivot and have_rot:
+        # p_t + R_t r = c_k for every slow frame t of stance k: unknowns r, c_1..c_k
+        rows = sum(idx.size for idx in slow)
+        a_mat = np.zeros((3 * rows, 3 + 3 * k))
+        b_vec = np.zeros(3 * rows)
+        i = 0
+        for kk, idx in enumerate(slow):
+            for f in idx:
+                a_mat[3 * i : 3 * i + 3, :3] = track.rotation[f]
+                a_mat[3 * i : 3 * i + 3, 3 + 3 * kk : 6 + 3 * kk] = -np.eye(3)
+                b_vec[3 * i : 3 * i + 3] = -track.position_m[f]
+                i += 1
+        sol = np.linalg.lstsq(a_mat, b_vec, rcond=1e-6)[0]
+        r_plate = sol[:3]
+    points = np.array(
+        [
+            np.mean(
+                track.position_m[idx]
+                + (track.rotation[idx] @ r_plate if pivot and have_rot else 0.0),
+                axis=0,
+            )
+            for idx in slow
+        ]
+    )
+    sp = np.asarray(spans)
+    return MocapStances(
+        t[sp[:, 0]], t[sp[:, 1]], t[sp[:, 2]], points, np.asarray(run_ids, np.int64), r_plate
+    )
