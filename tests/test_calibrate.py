@@ -445,12 +445,6 @@ def test_pivot_radius_is_fitted_only_across_wearers_who_share_devices(sim):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason=(
-        "issue 16's simulator (paper wearers at 0.31/0.24 m, stance roll): the fit stops with 'threshold of H01 (right) ran to its bound (0.0676819, range 0.05 to 5)'; the fitter is left as it is (algorithm, the lead's branch)"
-    ),
-)
 def test_shank_fit_with_a_pivot_radius_centres_every_wearer_leg(tmp_path):
     """Two wearers sharing a shank-mounted pair (pivot-aware update): the second wearer's
     radius is fitted, which leaves every wearer leg's mean stride error on the fitted
@@ -549,12 +543,6 @@ def test_a_fit_that_does_not_converge_writes_nothing(sim, mocap_fit, tmp_path, c
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason=(
-        "issue 16's simulator: H01 right's fitted threshold (1.31 m/s^2) has no steep side any more (curvature below 97.5, above 7.4: steep_side None, expected 'above'); the edge check is left as it is (algorithm)"
-    ),
-)
 def test_a_threshold_at_an_edge_of_the_cost_is_named(mocap_fit, mocap_fit_seed_rule):
     """The healthy pair's determined threshold: its cost 2 SE either side rises less than the
     fit's Gauss-Newton quadratic, so no edge and no note. Five times its standard error

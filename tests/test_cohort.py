@@ -71,12 +71,6 @@ def assert_same_numbers(a: dict[str, dict], b: dict[str, dict]) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason=(
-        "issue 16's simulator (stance roll, faster stance shank, drawn sensor heights): the cohort's C001 fit stops with 'scale of BR001-L (left) ran to its bound (1.24999, range 0.8 to 1.25)'; the fitter is left as it is (algorithm, the lead's branch)"
-    ),
-)
 def test_bad_subject_is_recorded_and_the_others_finish(in_process, study):
     recs = records(in_process)
     assert sorted(recs) == ["C001", "C002", "C003"]
@@ -220,12 +214,6 @@ def test_bad_input_exits_2(tmp_path, capsys):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason=(
-        "issue 16's simulator (stance roll, faster stance shank, drawn sensor heights): the cohort's C001 fit stops with 'scale of BR001-L (left) ran to its bound (1.24999, range 0.8 to 1.25)'; the fitter is left as it is (algorithm, the lead's branch)"
-    ),
-)
 def test_a_record_from_before_the_edge_check_reads_not_judged(in_process, study, tmp_path):
     """A subject record written before the edge check (no "edges") is summarised as
     "not judged", never as "none"."""

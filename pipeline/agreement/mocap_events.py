@@ -236,7 +236,8 @@ def mocap_contacts(
 PIVOT_WINDOW = (0.2, 0.3)
 
 STANCE_RULE = (
-    "stance between swings of the plate's speed (over half its 99th percentile); the stance"
+    "stance between swings of the plate's speed (over half its 99th percentile, or a slow step:"
+    " over a fifth of it between footprints 0.15 m apart); the stance"
     " point at its slowest frames (the foot's plate centre; on the shank the point of the"
     " plate that stays fixed there: the ankle it pivots about)"
 )
@@ -292,6 +293,8 @@ def mocap_stances(
     pivot: bool = False,
     lowpass_hz: float = 8.0,
     swing_ratio: float = 0.5,
+    slow_step_ratio: float = 0.2,
+    slow_step_m: float = 0.15,
     min_swing_s: float = 0.08,
     min_stance_s: float = 0.15,
     slow_window_s: float = 0.1,
@@ -312,7 +315,17 @@ def mocap_stances(
     lowpass_hz:
         Zero-phase low-pass of the speed.
     swing_ratio:
-        A swing is where the speed exceeds this fraction of its 99th percentile.
+        A swing is a stretch where the speed exceeds this fraction of its 99th
+        percentile ...
+    slow_step_ratio, slow_step_m:
+        ... or a stretch above ``slow_step_ratio`` of it, holding no swing, between two
+        stances whose footprints (the point at its slowest) lie at least ``slow_step_m``
+        apart across the floor: the short, slow steps of gait initiation and
+        termination (a closing step of half a stride peaks at about a third of a full
+        swing's speed). A single level at half the 99th percentile missed them and
+        merged two strides into one reference stride; the footprints keep a foot that
+        pivots in a turn from splitting its stance. On a shank both are read on the
+        point that stays still in stance (found first from the full swings' stances).
     min_swing_s, min_stance_s:
         Shortest swing; shortest stance (a shorter lull between two fast stretches is
         part of a swing: a plate high on the shank slows in mid-swing, where the shank
@@ -321,71 +334,155 @@ def mocap_stances(
         The stance's slow frames: within ``slow_window_s`` of its slowest frame and at
         most ``slow_speed_m_s`` faster than it (the foot flat, not the rockers).
     """
-    n = track.n_frames
+    empty = np.zeros(0)
+    none = MocapStances(empty, empty, empty, np.zeros((0, 3)), np.zeros(0, np.int64), np.zeros(3))
+    lowpass_hz = min(lowpass_hz, 0.45 * track.fs_hz)
+    window = PIVOT_WINDOW if pivot else (slow_window_s, slow_speed_m_s)
+    rule = dict(
+        swing_ratio=swing_ratio,
+        slow_step_ratio=slow_step_ratio,
+        slow_step_m=slow_step_m,
+        min_swing_s=min_swing_s,
+        min_stance_s=min_stance_s,
+        window=window,
+    )
+    point = track.position_m
+    speed = _point_speed(track, point, lowpass_hz)
+    if not np.isfinite(speed).any():
+        return none
+    r_plate = np.zeros(3)
+    if pivot:
+        # the plate turns through stance: find the point fixed in it that stays still
+        # (the ankle) from the stances of its full swings, then find the stances again
+        # in that point's motion, where the stance is still and a slow step stands out
+        spans, _, slow = _stance_spans(track, speed, point, slow_steps=False, **rule)
+        if spans and all(np.isfinite(track.rotation[idx]).all() for idx in slow):
+            r_plate = _pivot_point(track, slow)
+            point = track.position_m + track.rotation @ r_plate
+            speed = _point_speed(track, point, lowpass_hz)
+    spans, run_ids, slow = _stance_spans(track, speed, point, slow_steps=True, **rule)
+    if not spans:
+        return none
+    points = np.array([np.mean(point[idx], axis=0) for idx in slow])
+    sp = np.asarray(spans)
     t = track.time_s
-    speed = np.full(n, np.nan)
-    for s, e in runs(track.valid):
+    return MocapStances(
+        t[sp[:, 0]], t[sp[:, 1]], t[sp[:, 2]], points, np.asarray(run_ids, np.int64), r_plate
+    )
+
+
+def _point_speed(track: PlateTrack, point_m: np.ndarray, lowpass_hz: float) -> np.ndarray:
+    """``(frames,)`` the low-passed speed of a point (NaN where it is missing)."""
+    t = track.time_s
+    speed = np.full(track.n_frames, np.nan)
+    for s, e in runs(track.valid & np.isfinite(point_m).all(axis=1)):
         if e - s < 8:
             continue
-        v = np.linalg.norm(np.gradient(track.position_m[s:e], t[s:e], axis=0), axis=1)
-        speed[s:e] = _lowpass(v, track.fs_hz, min(lowpass_hz, 0.45 * track.fs_hz))
+        v = np.linalg.norm(np.gradient(point_m[s:e], t[s:e], axis=0), axis=1)
+        speed[s:e] = _lowpass(v, track.fs_hz, lowpass_hz)
+    return speed
+
+
+def _stance_spans(
+    track: PlateTrack,
+    speed: np.ndarray,
+    point_m: np.ndarray,
+    *,
+    slow_steps: bool,
+    swing_ratio: float,
+    slow_step_ratio: float,
+    slow_step_m: float,
+    min_swing_s: float,
+    min_stance_s: float,
+    window: tuple[float, float],
+) -> tuple[list[tuple[int, int, int]], list[int], list[np.ndarray]]:
+    """The stances between swings of ``speed`` (see :func:`mocap_stances`): per stance
+    its (first, last, slowest) frame, its run of valid frames and its slow frames."""
     fin = np.isfinite(speed)
-    empty = np.zeros(0)
-    if not fin.any():
-        return MocapStances(
-            empty, empty, empty, np.zeros((0, 3)), np.zeros(0, np.int64), np.zeros(3)
-        )
-    level = swing_ratio * np.percentile(speed[fin], 99)
+    p99 = np.percentile(speed[fin], 99)
+    level = swing_ratio * p99
+    slow_level = slow_step_ratio * p99
     min_len = max(1, int(round(min_swing_s * track.fs_hz)))
     min_stance = max(2, int(round(min_stance_s * track.fs_hz)))
-    if pivot:  # the shank turns through stance: a wider window to fix its pivot
-        slow_window_s, slow_speed_m_s = PIVOT_WINDOW
-    half = max(1, int(round(slow_window_s * track.fs_hz)))
+    half = max(1, int(round(window[0] * track.fs_hz)))
     spans, run_ids, slow = [], [], []
     for r, (s, e) in enumerate(runs(fin)):
-        sw = [(a, b) for a, b in runs(speed[s:e] > level) if b - a >= min_len]
+        seg = speed[s:e]
+        sw = [(a, b) for a, b in runs(seg > level) if b - a >= min_len]
+        if slow_steps:
+            sw = _with_slow_steps(
+                seg,
+                point_m[s:e],
+                sw,
+                slow_level,
+                slow_step_m,
+                min_len,
+                min_stance,
+                track.up_axis,
+            )
         bounds = [0] + [x for ab in sw for x in ab] + [e - s]
         for a, b in zip(bounds[0::2], bounds[1::2], strict=True):
             if b - a < min_stance:  # a lull in a swing (a plate high on the shank)
                 continue
-            j = a + int(np.argmin(speed[s + a : s + b]))
+            j = a + int(np.argmin(seg[a:b]))
             spans.append((s + a, s + b - 1, s + j))
             run_ids.append(r)
             lo, hi = max(a, j - half), min(b, j + half + 1)
-            near = np.arange(s + lo, s + hi)
-            slow.append(near[speed[near] <= speed[s + j] + slow_speed_m_s])
-    k = len(spans)
-    if k == 0:
-        return MocapStances(
-            empty, empty, empty, np.zeros((0, 3)), np.zeros(0, np.int64), np.zeros(3)
-        )
-    r_plate = np.zeros(3)
-    have_rot = all(np.isfinite(track.rotation[idx]).all() for idx in slow)
-    if pivot and have_rot:
-        # p_t + R_t r = c_k for every slow frame t of stance k: unknowns r, c_1..c_k
-        rows = sum(idx.size for idx in slow)
-        a_mat = np.zeros((3 * rows, 3 + 3 * k))
-        b_vec = np.zeros(3 * rows)
-        i = 0
-        for kk, idx in enumerate(slow):
-            for f in idx:
-                a_mat[3 * i : 3 * i + 3, :3] = track.rotation[f]
-                a_mat[3 * i : 3 * i + 3, 3 + 3 * kk : 6 + 3 * kk] = -np.eye(3)
-                b_vec[3 * i : 3 * i + 3] = -track.position_m[f]
-                i += 1
-        sol = np.linalg.lstsq(a_mat, b_vec, rcond=1e-6)[0]
-        r_plate = sol[:3]
-    points = np.array(
-        [
-            np.mean(
-                track.position_m[idx]
-                + (track.rotation[idx] @ r_plate if pivot and have_rot else 0.0),
-                axis=0,
-            )
-            for idx in slow
-        ]
-    )
-    sp = np.asarray(spans)
-    return MocapStances(
-        t[sp[:, 0]], t[sp[:, 1]], t[sp[:, 2]], points, np.asarray(run_ids, np.int64), r_plate
-    )
+            near = np.arange(lo, hi)
+            slow.append(s + near[seg[near] <= seg[j] + window[1]])
+    return spans, run_ids, slow
+
+
+def _with_slow_steps(
+    seg, point_m, sw, slow_level, slow_step_m, min_len, min_stance, up_axis
+) -> list[tuple[int, int]]:
+    """The swings ``sw`` of one run and its slow steps: stretches above ``slow_level``
+    that hold no swing (pieces of one step split by a lull shorter than a stance are one
+    step) and lie between two stances whose footprints (the point at
+    its slowest) are ``slow_step_m`` or more apart across the floor."""
+    fast = np.zeros(seg.size, dtype=bool)
+    for a, b in sw:
+        fast[a:b] = True
+    pieces: list[list[int]] = []
+    for a, b in runs(seg > slow_level):
+        if fast[a:b].any():
+            continue
+        if pieces and a - pieces[-1][1] < min_stance and not fast[pieces[-1][1] : a].any():
+            pieces[-1][1] = b
+        else:
+            pieces.append([a, b])
+    steps = [(a, b) for a, b in pieces if b - a >= min_len]
+    if not steps:
+        return sw
+    edges = sorted(sw + steps)
+    keep = []
+    for i, (a, b) in enumerate(edges):
+        if (a, b) not in steps:
+            continue
+        lo = edges[i - 1][1] if i else 0
+        hi = edges[i + 1][0] if i + 1 < len(edges) else seg.size
+        if a - lo < min_stance or hi - b < min_stance:
+            continue  # no stance on one side: part of a swing
+        f0 = lo + int(np.argmin(seg[lo:a]))
+        f1 = b + int(np.argmin(seg[b:hi]))
+        if np.linalg.norm(horizontal(point_m[f1] - point_m[f0], up_axis)) >= slow_step_m:
+            keep.append((a, b))
+    return sorted(sw + keep)
+
+
+def _pivot_point(track: PlateTrack, slow: list[np.ndarray]) -> np.ndarray:
+    """``(3,)`` the point fixed in the plate frame that stays still through the stances'
+    slow frames: ``p_t + R_t r = c_k`` for every slow frame ``t`` of stance ``k``, one
+    least-squares fit for ``r`` and the ``c_k``."""
+    k = len(slow)
+    rows = sum(idx.size for idx in slow)
+    a_mat = np.zeros((3 * rows, 3 + 3 * k))
+    b_vec = np.zeros(3 * rows)
+    i = 0
+    for kk, idx in enumerate(slow):
+        for f in idx:
+            a_mat[3 * i : 3 * i + 3, :3] = track.rotation[f]
+            a_mat[3 * i : 3 * i + 3, 3 + 3 * kk : 6 + 3 * kk] = -np.eye(3)
+            b_vec[3 * i : 3 * i + 3] = -track.position_m[f]
+            i += 1
+    return np.linalg.lstsq(a_mat, b_vec, rcond=1e-6)[0][:3]
