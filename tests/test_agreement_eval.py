@@ -576,3 +576,17 @@ def test_pyshoe_loops_are_scored_with_their_turns():
     assert s["included"].sum() > 100
     both = ev.agreement[(ev.agreement.side == "both") & (ev.agreement.group == "all")].iloc[0]
     assert both["n"] == s["included"].sum()
+
+
+@pytest.mark.parametrize("mount", ["shank", "foot"])
+def test_short_walks_starting_and_stopping_steps_get_their_own_reference(mount):
+    """Three-metre walks (cohort preset, seed 3): half the strides are gait initiation or
+    termination, whose short, slow steps peak at about a third of a full swing's speed.
+    Each included stride's reference is the true footprint stride: measured within
+    2.8 mm (shank) and 0.2 mm (foot); with the single level at half the 99th percentile
+    12 of 22 shank strides (4 of 16 foot) were 0.25-0.54 m off, two strides merged."""
+    sim = simulate_study("cohort", seed=3, n_subjects=3, n_trials=2, mount=mount, walk_length_m=3.0)
+    ev = evaluate_study(sim.study)
+    imu, ref, true = _truth_rows(sim, ev)
+    assert imu.size >= 14
+    assert np.abs(ref - true).max() < 0.01

@@ -237,7 +237,7 @@ PIVOT_WINDOW = (0.2, 0.3)
 
 STANCE_RULE = (
     "stance between swings of the plate's speed (over half its 99th percentile, or a slow step:"
-    " over a fifth of it between footprints 0.15 m apart); the stance"
+    " over 15 % of it between footprints 0.15 m apart); the stance"
     " point at its slowest frames (the foot's plate centre; on the shank the point of the"
     " plate that stays fixed there: the ankle it pivots about)"
 )
@@ -293,7 +293,7 @@ def mocap_stances(
     pivot: bool = False,
     lowpass_hz: float = 8.0,
     swing_ratio: float = 0.5,
-    slow_step_ratio: float = 0.2,
+    slow_step_ratio: float = 0.15,
     slow_step_m: float = 0.15,
     min_swing_s: float = 0.08,
     min_stance_s: float = 0.15,
@@ -360,6 +360,7 @@ def mocap_stances(
             r_plate = _pivot_point(track, slow)
             point = track.position_m + track.rotation @ r_plate
             speed = _point_speed(track, point, lowpass_hz)
+            rule["window"] = (slow_window_s, slow_speed_m_s)  # that point is still
     spans, run_ids, slow = _stance_spans(track, speed, point, slow_steps=True, **rule)
     if not spans:
         return none
