@@ -79,7 +79,7 @@ def test_demo_writes_the_table_figure_and_report(tmp_path, capsys):
 
     ev0 = SimpleNamespace(strides=_strides())
     evs = {
-        "mocap": SimpleNamespace(strides=_strides(bias_m=0.004, drop={("left", 1)})),
+        "mocap": SimpleNamespace(strides=_strides(bias_m=0.010, drop={("left", 1)})),
         "endpoint": SimpleNamespace(strides=_strides(bias_m=-0.001)),
     }
     cal = Calibration(
@@ -99,8 +99,13 @@ def test_demo_writes_the_table_figure_and_report(tmp_path, capsys):
     assert "11 strides compared in every row" in out
     # the count differs: said why, per leg
     assert "6 strides, 5 included; left out: 1 flagged no_stance" in out
-    # mocap moved the left bias from 0 to +4 mm: said, with the value the file holds
-    assert "mocap worsens the left" in out and "S left stationary_threshold_m_s2 2.1" in out
+    # mocap moved the left bias from 0 to +10 mm (0.8 % of stride, beyond calibrate's
+    # held-out rule): said, with the figures and the value the file holds
+    assert "mocap worsens the left (|mean| 0.00 -> 0.81 % (by more than 0.50 %)" in out
+    assert "S left stationary_threshold_m_s2 2.1" in out
+    # endpoint moved it by 1 mm: within the rule's noise, said as such, not as worse
+    assert "endpoint worsens" not in out
+    assert "endpoint: on the left leg the change is within the noise of these strides" in out
     report = (tmp_path / "report.md").read_text()
     assert "| mocap | left |" in report and "**endpoint**" in report
     table = pd.read_csv(tmp_path / "agreement_before_after.csv")

@@ -216,7 +216,9 @@ def _leg_errors(strides: pd.DataFrame, length: str) -> dict[tuple[str, str], tup
     return out
 
 
-def _stats(imu_m: np.ndarray, ref_m: np.ndarray) -> tuple:
+def stride_stats(imu_m: np.ndarray, ref_m: np.ndarray) -> tuple:
+    """``(n, mean_mm, mean_pct, sd_mm, sd_pct, rms_pct)`` of IMU minus reference strides
+    (m): what :func:`judge` compares."""
     a = agreement(imu_m, ref_m)
     eps_pct = 100.0 * (imu_m - ref_m) / ref_m
     rms = float(np.sqrt(np.mean(eps_pct**2))) if eps_pct.size else float("nan")
@@ -224,7 +226,7 @@ def _stats(imu_m: np.ndarray, ref_m: np.ndarray) -> tuple:
 
 
 def judge(before: tuple, after: tuple) -> tuple[str, str]:
-    """The verdict on one leg (:data:`RULE`) from the ``_stats`` tuples before and after:
+    """The verdict on one leg (:data:`RULE`) from the :func:`stride_stats` tuples before and after:
     ``("ok" | "worse" | "not judged", why)``."""
     nb, _, mb, _, sb, rb = before
     na, _, ma, _, sa, ra = after
@@ -357,7 +359,7 @@ def holdout_check(
             for t in held_trials
             if t.subject == key[0] and (t.subject, t.trial) in checked
         )
-        b, a = _stats(*before.get(key, empty)), _stats(*after.get(key, empty))
+        b, a = stride_stats(*before.get(key, empty)), stride_stats(*after.get(key, empty))
         if not seen:
             verdict, why = "not judged", "the folds that held its trials out failed to fit"
         else:

@@ -272,6 +272,7 @@ def _why_not_included(ev, side: str) -> str:
 def _before_after(out, ev0, evaluations, calibrations, test_names, skipped=None) -> list:
     """The agreement on the strides every evaluation includes: printed, with each
     calibration's effect in one line; written as a table, a figure and a report."""
+    from calib.calibrate.holdout import judge, stride_stats
     from pipeline._atomic import atomic_path, write_text_atomic
     from pipeline.agreement.compare import PAIR_TOLERANCE_S, before_after_table
     from pipeline.agreement.figures import plot_before_after
@@ -303,17 +304,32 @@ def _before_after(out, ev0, evaluations, calibrations, test_names, skipped=None)
     effects = {}
     for objective in evaluations:
         effects[objective] = _effects(table, objective)
-        rows = table.set_index(["calibration", "side"])
-        worse = [
-            s
-            for s in ("left", "right")
-            if abs(rows.loc[(objective, s), "eps_mean_mm"])
-            > abs(rows.loc[("none", s), "eps_mean_mm"]) + 0.5
-            or rows.loc[(objective, s), "eps_sd_mm"] > rows.loc[("none", s), "eps_sd_mm"] + 0.5
-        ]
+        # worse by the held-out check's rule (calibrate's): beyond the strides' noise
+        verdicts = {}
+        for s in ("left", "right"):
+            sel = common[common["side"] == s]
+            ref = sel["ref_length_m"].to_numpy()
+            verdicts[s] = judge(
+                stride_stats(sel["imu_none_m"].to_numpy(), ref),
+                stride_stats(sel[f"imu_{objective}_m"].to_numpy(), ref),
+            )
+        worse = [s for s in ("left", "right") if verdicts[s][0] == "worse"]
         print(f"   {objective}: {effects[objective]}")
+        noisy = [
+            s for s in ("left", "right") if verdicts[s][0] == "ok" and _grew(table, objective, s)
+        ]
+        if noisy:
+            note = (
+                f"on the {' and '.join(noisy)} leg the change is within the noise of these"
+                " strides (calibrate's held-out rule: worse is a |mean| or RMS error grown by"
+                " more than twice its standard error and 0.5 % of stride), so these test"
+                " trials cannot tell whether the calibration helps there"
+            )
+            effects[objective] += f". {note[0].upper()}{note[1:]}"
+            print(f"   {objective}: {note}")
         if worse:
-            held = [u for s in worse for u in _undetermined(calibrations[objective], s)]
+            worse = [f"{s} ({verdicts[s][1]})" for s in worse]
+            held = [u for s in worse for u in _undetermined(calibrations[objective], s.split()[0])]
             if objective == "endpoint":
                 why = WHY[objective]
             elif held:
@@ -342,6 +358,13 @@ def _before_after(out, ev0, evaluations, calibrations, test_names, skipped=None)
     write_text_atomic(report, _report(table, same.strip(), effects, test_names))
     paths.append(report)
     return paths
+
+
+def _grew(table, objective: str, side: str) -> bool:
+    """Whether ``objective``'s |bias| or SD on ``side`` is larger than uncalibrated."""
+    rows = table.set_index(["calibration", "side"])
+    a, b = rows.loc[(objective, side)], rows.loc[("none", side)]
+    return bool(abs(a["eps_mean_mm"]) > abs(b["eps_mean_mm"]) or a["eps_sd_mm"] > b["eps_sd_mm"])
 
 
 def _report(table, same: str, effects: dict, test_names) -> str:
