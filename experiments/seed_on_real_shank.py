@@ -95,6 +95,9 @@ SEED_AS_WRITTEN = mount_params("shank", defaults="seed").replace(
 #: angular-rate gate, rest-level stance filter and stride lengths read in stance.
 SEED_GAITCAL = mount_params("shank", defaults="seed")
 READINGS = {"as written": SEED_AS_WRITTEN, "--defaults seed": SEED_GAITCAL}
+#: gaitcal's shank default, for comparison: the same threshold and AHRS, the stance
+#: velocity ``omega x r`` about the ankle (radius estimated per bout) instead of zero.
+PIVOT = mount_params("shank")
 
 THRESHOLDS_G = (0.01, 0.02, 0.03, 0.05, 0.1, 0.2, 0.3, 0.5)
 
@@ -190,6 +193,7 @@ class SeedRun:
     strides: pd.DataFrame  # imu_m, ref_m, eps_pct, turn_deg, straight, flags, a, b (cut rows)
     stance: np.ndarray  # over the raw export's rows
     zero_velocity_share: float  # median over strides of stance time / stride time
+    walk_stance_share: float  # share of the walk's samples in stance
 
 
 def run_seed(shank: Shank, params: LegParams, rec: LegRecording | None = None) -> SeedRun:
@@ -221,7 +225,14 @@ def run_seed(shank: Shank, params: LegParams, rec: LegRecording | None = None) -
         }
     )
     share = s.zero_velocity_s / s.duration_s
-    return SeedRun(df, leg.result.stance, float(np.nanmedian(share)) if s.n else np.nan)
+    a0 = int(round((shank.ref.start[0] + shank.offset) / k))
+    a1 = int(round((shank.ref.end[-1] + shank.offset) / k))
+    return SeedRun(
+        df,
+        leg.result.stance,
+        float(np.nanmedian(share)) if s.n else np.nan,
+        float(np.mean(leg.result.stance[a0:a1])),
+    )
 
 
 def _mean_sd(x: pd.Series) -> tuple[float, float, int]:
@@ -264,6 +275,9 @@ def stance_kinematics(shank: Shank, run: SeedRun, vicon: pd.DataFrame) -> dict:
     d = d[ok]
     est = np.linalg.norm(res.position_m[d["b"], :2] - res.position_m[d["a"], :2], axis=1)
     truth_eps = (est - d["ref_m"].to_numpy()) / d["ref_m"].to_numpy() * 100.0
+    # the seed's own reference: the sensor point (the plate) between the IMU's stride points
+    own = np.linalg.norm(p[d["b"], :2] - p[d["a"], :2], axis=1)
+    own_eps = (d["imu_m"].to_numpy() - own) / own * 100.0
     return {
         "stance_share_of_stride": run.zero_velocity_share,
         "stance_share_of_walk": float(sw.sum() / walk.sum()),
@@ -272,6 +286,7 @@ def stance_kinematics(shank: Shank, run: SeedRun, vicon: pd.DataFrame) -> dict:
         "speed_omega_r_m_s": float(np.mean(gyr[sw]) * shank.height_fit_m),
         "stance_travel_pct": float(travelled[sw].sum() / travelled[walk].sum() * 100.0),
         "zupt_on_truth_pct": float(np.mean(truth_eps)) if truth_eps.size else np.nan,
+        "imu_vs_sensor_point_pct": float(np.mean(own_eps)) if own_eps.size else np.nan,
     }
 
 
@@ -341,40 +356,58 @@ def place(segment: str) -> str:
     return "low (LowLeg)" if segment.endswith("LowLeg") else "mid (LowLeg2)"
 
 
+#: A setting counts in the search only where it measures at least this many of a
+#: side's straight strides (3 left, 4 right): one that loses stances is not a candidate.
+MIN_STRAIGHT = 3
+
+
+def detector(gate_deg_s: float | None) -> str:
+    """``"acceleration"`` (the seed's text: a threshold on the filtered |a| alone) or
+    ``"acceleration + rate"`` (with an angular-rate gate: a detector on another quantity)."""
+    return "acceleration" if gate_deg_s is None or not np.isfinite(gate_deg_s) else "acc + rate"
+
+
 def verdict_by_place(search: pd.DataFrame) -> pd.DataFrame:
-    """Per sensor place: how many settings put both sides inside the seed's range, and
-    the plain-ZUPT setting closest to zero error (mean of the two sides' |mean|)."""
-    s = search.assign(place=search["segment"].map(place))
-    keys = list(SEARCH)
+    """Per sensor place and stance detector: how many settings put both sides inside the
+    seed's range (:func:`in_seed_range`), and the setting closest to zero error (the
+    smaller |mean| on the worse side), among those that measure :data:`MIN_STRAIGHT`
+    straight strides on both sides."""
+    s = search.assign(
+        place=search["segment"].map(place),
+        detector=search["gate_deg_s"].map(detector),
+        gate=search["gate_deg_s"].fillna(0.0),
+    )
+    keys = [k if k != "gate_deg_s" else "gate" for k in SEARCH]
     out = []
-    for pl, g in s.groupby("place", sort=False):
-        per = g.groupby(keys, dropna=False).agg(
+    for (pl, det), g in s.groupby(["place", "detector"], sort=False):
+        per = g.groupby(keys).agg(
             worst_abs_mean=("mean_pct", lambda x: float(np.max(np.abs(x)))),
             best_abs_mean=("mean_pct", lambda x: float(np.min(np.abs(x)))),
             mean_of_sides=("mean_pct", "mean"),
             worst_sd=("sd_pct", "max"),
-            n_sides=("mean_pct", lambda x: int(np.isfinite(x).sum())),
+            n_min=("n", "min"),
+            sides=("n", "size"),
         )
-        per = per[per["n_sides"] == 2]
+        per = per[(per["sides"] == 2) & (per["n_min"] >= MIN_STRAIGHT)]
         inside = per[
             (per["best_abs_mean"] >= SEED_MEAN_PCT[0])
             & (per["worst_abs_mean"] <= SEED_MEAN_PCT[1])
             & (per["worst_sd"] <= SEED_SD_MAX_PCT)
         ]
-        closest = per.sort_values("worst_abs_mean").head(1)
-        out.append(
-            {
-                "place": pl,
-                "settings": len(per),
-                "inside_seed_range": len(inside),
-                "closest": ", ".join(
-                    f"{k}={v}" for k, v in zip(keys, closest.index[0], strict=True)
+        row = {"place": pl, "detector": det, "settings": len(per), "inside_seed_range": len(inside)}
+        if len(per):
+            closest = per.sort_values("worst_abs_mean").head(1)
+            row.update(
+                closest=", ".join(
+                    f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
+                    for k, v in zip(keys, closest.index[0], strict=True)
                 ),
-                "closest_worst_abs_mean_pct": float(closest["worst_abs_mean"].iloc[0]),
-                "closest_mean_pct": float(closest["mean_of_sides"].iloc[0]),
-                "closest_worst_sd_pct": float(closest["worst_sd"].iloc[0]),
-            }
-        )
+                closest_worst_abs_mean_pct=float(closest["worst_abs_mean"].iloc[0]),
+                closest_mean_pct=float(closest["mean_of_sides"].iloc[0]),
+                closest_worst_sd_pct=float(closest["worst_sd"].iloc[0]),
+                least_under_read_pct=float(per["worst_abs_mean"].min()),
+            )
+        out.append(row)
     return pd.DataFrame(out)
 
 
@@ -392,27 +425,24 @@ def measure(data: Path, search: bool = True, log=print) -> dict:
     """Every figure of the report, as tables (see the module docstring)."""
     shanks = load_shanks(data)
     vicon = _vicon(data)
-    runs_ = {(sh.segment, lab): run_seed(sh, p) for sh in shanks for lab, p in READINGS.items()}
+    readings = {**READINGS, "pivot (gaitcal)": PIVOT}
     main_rows, kin_rows = [], []
     for sh in shanks:
-        row = {
-            "segment": sh.segment,
-            "place": place(sh.segment),
-            "height_fit_m": sh.height_fit_m,
-            "height_markers_m": sh.height_markers_m,
-        }
-        for lab in READINGS:
-            r = runs_[(sh.segment, lab)]
+        for lab, p in readings.items():
+            r = run_seed(sh, p)
+            row = {
+                "segment": sh.segment,
+                "place": place(sh.segment),
+                "height_fit_m": sh.height_fit_m,
+                "height_markers_m": sh.height_markers_m,
+                "reading": lab,
+            }
             for straight, tag in ((True, "straight"), (False, "all")):
                 m, s, n = error(r, straight)
-                row[f"{lab}|{tag}"] = (m, s, n)
-        main_rows.append(row)
-        kin_rows.append(
-            {
-                "segment": sh.segment,
-                **stance_kinematics(sh, runs_[(sh.segment, "as written")], vicon),
-            }
-        )
+                row.update({f"{tag}_mean_pct": m, f"{tag}_sd_pct": s, f"{tag}_n": n})
+            main_rows.append(row)
+            if lab == "as written":
+                kin_rows.append({"segment": sh.segment, **stance_kinematics(sh, r, vicon)})
     scan = []
     for sh in shanks:
         for thr in THRESHOLDS_G:
@@ -427,7 +457,7 @@ def measure(data: Path, search: bool = True, log=print) -> dict:
                         "mean_pct": m,
                         "sd_pct": s,
                         "n": n,
-                        "stance_share": r.zero_velocity_share,
+                        "stance_share": r.walk_stance_share,
                     }
                 )
     rate = []
@@ -436,8 +466,7 @@ def measure(data: Path, search: bool = True, log=print) -> dict:
             m, s, n = error(run_seed(sh, p, resampled(sh.rec, 256.0)))
             rate.append({"segment": sh.segment, "reading": lab, "mean_pct": m, "sd_pct": s, "n": n})
     out = {
-        "shanks": shanks,
-        "main": main_rows,
+        "main": pd.DataFrame(main_rows),
         "kinematics": pd.DataFrame(kin_rows),
         "scan": pd.DataFrame(scan),
         "rate256": pd.DataFrame(rate),
@@ -464,7 +493,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.out:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
-        for name in ("kinematics", "scan", "rate256", "search", "verdict"):
+        for name in ("main", "kinematics", "scan", "rate256", "search", "verdict"):
             if name in res:
                 res[name].to_csv(out / f"{name}.csv", index=False)
         print(f"\nwrote the tables to {out}/")
@@ -473,52 +502,72 @@ def main(argv: list[str] | None = None) -> int:
 
 def print_report(res: dict) -> None:
     print(
-        "\nThe seed's plain ZUPT on the real shanks (neura-sparse-sample S02, Xsens 100 Hz;"
-        " eps = IMU - Vicon ankle, horizontal stride, %)\n"
+        "\nThe seed's plain ZUPT on the real shanks (neura-sparse-sample S02, Xsens 100 Hz,"
+        " 0.05 g; eps = IMU - Vicon ankle between stance middles, horizontal stride, %;"
+        " straight: the foot turns by <= 30 deg)\n"
     )
-    head = (
-        f"{'sensor':10s} {'place':14s} {'height m':>8s} {'(markers)':>9s} |"
-        f" {'as written: straight':>22s} {'all':>16s} | {'--defaults seed: straight':>25s}"
-        f" {'all':>16s}"
+    main = res["main"]
+    labels = list(dict.fromkeys(main["reading"]))
+    head = f"{'sensor':10s} {'place':14s} {'height m':>8s} {'markers':>7s}" + "".join(
+        f" | {lab + ': straight':>24s} {'all':>14s}" for lab in labels
     )
     print(head)
     print("-" * len(head))
-    for r in res["main"]:
-        aw, aa = r["as written|straight"], r["as written|all"]
-        dw, da = r["--defaults seed|straight"], r["--defaults seed|all"]
-        print(
-            f"{r['segment']:10s} {r['place']:14s} {r['height_fit_m']:8.3f} {r['height_markers_m']:9.3f} |"
-            f" {_pm(*aw):>22s} {_pm(*aa[:2]):>16s} | {_pm(*dw):>25s} {_pm(*da[:2]):>16s}"
-        )
+    for seg, g in main.groupby("segment", sort=False):
+        r0 = g.iloc[0]
+        line = f"{seg:10s} {r0.place:14s} {r0.height_fit_m:8.3f} {r0.height_markers_m:7.3f}"
+        for lab in labels:
+            r = g[g["reading"] == lab].iloc[0]
+            line += (
+                f" | {_pm(r.straight_mean_pct, r.straight_sd_pct, int(r.straight_n)):>24s}"
+                f" {_pm(r.all_mean_pct, r.all_sd_pct):>14s}"
+            )
+        print(line)
     print(
-        "\nIn the detected stance (seed as written, 0.05 g): share of each stride (median),"
-        " of the walk; |omega| median; the sensor's true horizontal speed (markers, |omega| r);"
-        " the distance it travels in stance (% of the walk); the plain update's error on the"
-        " sensor's TRUE motion (straight strides)"
+        "\n(height: the sensor's distance from the point it turns about in stance, fitted to its"
+        " own data; markers: the point on the ankle-to-knee line whose |specific force| matches"
+        " the sensor's)"
+    )
+    print(
+        "\nIn the detected stance (seed as written, 0.05 g), during the walk: its share of each"
+        " stride (median) and of the walk; |omega| (median); the sensor's true horizontal speed"
+        " (mean; from the markers, and |omega| r); the distance the sensor travels in it (% of"
+        " the walk); the plain update's error on the markers' motion of the sensor point (its"
+        " acceleration integrated with the same stance and stride points); the IMU's error"
+        " against the sensor point itself between its own stride points (the seed's reference)"
     )
     k = res["kinematics"]
     print(
         f"{'sensor':10s} {'stride':>6s} {'walk':>5s} {'|w| deg/s':>9s} {'v mk m/s':>8s}"
-        f" {'|w|r m/s':>8s} {'travel %':>8s} {'ZUPT on truth %':>15s}"
+        f" {'|w|r m/s':>8s} {'travel %':>8s} {'ZUPT on markers %':>17s} {'vs sensor point %':>17s}"
     )
     for _, r in k.iterrows():
         print(
             f"{r.segment:10s} {r.stance_share_of_stride:6.2f} {r.stance_share_of_walk:5.2f}"
             f" {r.gyr_in_stance_deg_s:9.0f} {r.speed_markers_m_s:8.2f} {r.speed_omega_r_m_s:8.2f}"
-            f" {r.stance_travel_pct:8.1f} {r.zupt_on_truth_pct:+15.1f}"
+            f" {r.stance_travel_pct:8.1f} {r.zupt_on_truth_pct:+17.1f}"
+            f" {r.imu_vs_sensor_point_pct:+17.1f}"
         )
-    print("\nError (straight strides, mean %) against the threshold (g):")
+    print(
+        "\nError (straight strides, mean %; - where a side keeps under 2) against the threshold (g):"
+    )
     scan = res["scan"]
     for lab in READINGS:
         s = scan[scan["reading"] == lab]
         print(f"  {lab}")
         print("    " + f"{'sensor':10s}" + "".join(f"{t:>8.2f}" for t in THRESHOLDS_G))
         for seg, g in s.groupby("segment", sort=False):
-            print(
-                "    "
-                + f"{seg:10s}"
-                + "".join(f"{v:>+8.1f}" if np.isfinite(v) else f"{'-':>8s}" for v in g["mean_pct"])
-            )
+            cells = [
+                f"{v:>+8.1f}" if np.isfinite(v) and n >= 2 else f"{'-':>8s}"
+                for v, n in zip(g["mean_pct"], g["n"], strict=True)
+            ]
+            print("    " + f"{seg:10s}" + "".join(cells))
+        shares = s.groupby("threshold_g")["stance_share"].median()
+        print(
+            "    "
+            + f"{'stance/walk':10s}"
+            + "".join(f"{v:>8.2f}" for v in shares.reindex(THRESHOLDS_G))
+        )
     print(
         "\nAt the seed's 256 Hz (the recordings resampled from 100 Hz), 0.05 g, straight strides:"
     )
@@ -526,16 +575,107 @@ def print_report(res: dict) -> None:
         print(f"  {r.segment:10s} {r.reading:16s} {_pm(r.mean_pct, r.sd_pct, int(r.n))}")
     if "verdict" in res:
         print(
-            f"\nEvery plain-ZUPT setting ({' x '.join(f'{k} {len(v)}' for k, v in SEARCH.items())}):"
-            f" both sides inside the seed's |mean| {SEED_MEAN_PCT[0]}-{SEED_MEAN_PCT[1]} %,"
-            f" SD <= {SEED_SD_MAX_PCT} % (straight strides)"
+            f"\nEvery plain-ZUPT setting ({' x '.join(f'{k} {len(v)}' for k, v in SEARCH.items())})"
+            f" that measures >= {MIN_STRAIGHT} straight strides a side: how many put both sides"
+            f" inside the seed's |mean| {SEED_MEAN_PCT[0]}-{SEED_MEAN_PCT[1]} % with SD <="
+            f" {SEED_SD_MAX_PCT} %, and the one that under-reads least"
         )
         for _, r in res["verdict"].iterrows():
-            print(
-                f"  {r.place:14s}: {r.inside_seed_range} of {r.settings} settings inside; closest:"
-                f" {r.closest} (worse side |mean| {r.closest_worst_abs_mean_pct:.1f} %, mean of"
-                f" sides {r.closest_mean_pct:+.1f} %, SD <= {r.closest_worst_sd_pct:.1f} %)"
+            line = f"  {r.place:14s} {r.detector:12s}: {r.inside_seed_range} of {r.settings}"
+            if r.settings:
+                line += (
+                    f"; least under-read: {r.closest} (worse side |mean|"
+                    f" {r.closest_worst_abs_mean_pct:.1f} %, mean of the sides"
+                    f" {r.closest_mean_pct:+.1f} %, SD <= {r.closest_worst_sd_pct:.1f} %)"
+                )
+            print(line)
+    print_verdict(res)
+
+
+def print_verdict(res: dict) -> None:
+    """The finding in words, from the figures above."""
+    main = res["main"]
+    seed = main[main["reading"] == "as written"].set_index("segment")
+    low = seed[seed["place"].str.startswith("low")]
+    mid = seed[seed["place"].str.startswith("mid")]
+    piv = main[main["reading"] == "pivot (gaitcal)"]
+    print("\nVerdict:")
+    print(
+        f"  - The seed's algorithm as written (0.05 g) under-reads the real shank by"
+        f" {-low.straight_mean_pct.max():.1f} to {-low.straight_mean_pct.min():.1f} % (SD"
+        f" {low.straight_sd_pct.min():.1f}-{low.straight_sd_pct.max():.1f} %) with the sensor"
+        f" about {low.height_fit_m.mean():.2f} m from the ankle pivot,"
+        f" and by {-mid.straight_mean_pct.max():.1f} to {-mid.straight_mean_pct.min():.1f} % with"
+        f" it {mid.height_fit_m.min():.2f}-{mid.height_fit_m.max():.2f} m up (straight strides):"
+        " the seed's 0.4-5.7 % (SD 1.3-2.7 %) is what a plain update gives low on the shank,"
+        " near the ankle, not at mid-shank."
+    )
+    k = res["kinematics"]
+    print(
+        f"  - Why: in the detected stance the shank turns at {k.gyr_in_stance_deg_s.min():.0f}-"
+        f"{k.gyr_in_stance_deg_s.max():.0f} deg/s, so the sensor moves at about |omega| r"
+        f" ({k.speed_markers_m_s.min():.2f}-{k.speed_markers_m_s.max():.2f} m/s from the markers)"
+        " while the plain update holds it still; the error grows with the sensor's height. The"
+        f" pivot update on the same strides (omega x r in stance): {_span(piv.straight_mean_pct)} %."
+    )
+    if "verdict" in res:
+        v = res["verdict"]
+        vm = v[v["place"].str.startswith("mid")]
+        vl = v[v["place"].str.startswith("low")]
+        print(
+            f"  - No plain-ZUPT setting of the search gives the seed's figures at mid-shank"
+            f" ({int(vm.inside_seed_range.sum())} of {int(vm.settings.sum())}; the least"
+            f" under-read there is {vm.least_under_read_pct.min():.1f} % on the worse side,"
+            " a stance detector on the angular rate included); low on the shank"
+            f" {int(vl.inside_seed_range.sum())} of {int(vl.settings.sum())} do."
+        )
+    k_mid = k[k["segment"].isin(mid.index)]
+    k_low = k[k["segment"].isin(low.index)]
+    print(
+        "  - The plain update on the markers' own motion of the sensor point (exact"
+        " kinematics, the same stance and stride points) under-reads more still:"
+        f" {_span(k_low.zupt_on_truth_pct)} % low, {_span(k_mid.zupt_on_truth_pct)} % at"
+        " mid-shank; the real sensor's data make up part of it, so a simulator that"
+        " integrates exact kinematics under-reads a shank more than the real one at the same"
+        " height. The seed's reference (the sensor point between the IMU's own stride"
+        f" points) gives the same: {_span(k_low.imu_vs_sensor_point_pct)} % low,"
+        f" {_span(k_mid.imu_vs_sensor_point_pct)} % mid."
+    )
+    rate = res["rate256"].merge(
+        main[["segment", "reading", "straight_mean_pct"]], on=["segment", "reading"]
+    )
+    rate_shift = float(np.max(np.abs(rate["mean_pct"] - rate["straight_mean_pct"])))
+    least = (
+        float(res["verdict"].query("place.str.startswith('mid')").least_under_read_pct.min())
+        if "verdict" in res
+        else float(-mid.straight_mean_pct.max())
+    )
+    dft = main[main["reading"] == "--defaults seed"]
+    need = (
+        100.0
+        / (
+            100.0
+            + pd.concat(
+                [mid.straight_mean_pct, dft[dft["segment"].isin(mid.index)].straight_mean_pct]
             )
+        )
+        - 1.0
+    )
+    print(
+        "  - So the seed's figures come from its algorithm as written only if its plates sat"
+        f" low on the shank ({low.height_markers_m.min():.2f}-{low.height_fit_m.max():.2f} m"
+        " above the ankle, as the LowLeg sensors); with the bracelet at mid-shank"
+        f" ({mid.height_fit_m.min():.2f}-{mid.height_fit_m.max():.2f} m) it must have corrected"
+        f" the length by {need.min():+.0%} to {need.max():+.0%} (a scale, or a stance velocity"
+        " such as omega x r): of the plain-ZUPT settings that measure the straight strides"
+        " (threshold, stance filter, rate gate, AHRS, filter edges, stride points), none"
+        f" comes within {least:.0f} % of the reference there, and the seed's 256 Hz changes"
+        f" the error by {rate_shift:.1f} points at most."
+    )
+
+
+def _span(x: pd.Series) -> str:
+    return f"{x.min():+.1f} to {x.max():+.1f}"
 
 
 if __name__ == "__main__":
