@@ -27,9 +27,11 @@ It prints, per shank sensor (both shanks, both sensor places):
    with the same stance and stride points): the part of the error that no device, clock
    or threshold tuning removes;
 4. the error against the threshold (0.01-0.5 g) and the sensor height;
-5. every plain-ZUPT setting the seed's text allows (threshold, stance filter, rate gate
-   or none, AHRS, filter edges, stride points, the 256 Hz rate by resampling) and which of
-   them land inside the seed's 0.4-5.7 % with an SD under 2.7 % at each sensor height;
+5. every plain-ZUPT setting the seed's text leaves open (threshold, stance filter, AHRS,
+   filter edges, stride points) with the acceleration alone for stance (the seed's text)
+   or with an angular-rate gate (a detector on another quantity), and which of them land
+   inside the seed's 0.4-5.7 % with an SD under 2.7 % at each sensor height; apart, the
+   seed's 256 Hz (the recordings resampled) and its 3D stride length;
 6. the verdict: what the seed must have done for its figures.
 
 Straight strides are few (3 left, 4 right per sensor): the figures describe one walker.
@@ -196,9 +198,13 @@ class SeedRun:
     walk_stance_share: float  # share of the walk's samples in stance
 
 
-def run_seed(shank: Shank, params: LegParams, rec: LegRecording | None = None) -> SeedRun:
+def run_seed(
+    shank: Shank, params: LegParams, rec: LegRecording | None = None, length: str = "horizontal"
+) -> SeedRun:
     """The runtime with ``params`` on ``shank`` (or on ``rec``, a resampled copy, whose
-    rows are mapped back by its rate), matched to the reference strides."""
+    rows are mapped back by its rate), matched to the reference strides. ``length``:
+    the IMU's horizontal stride length, or ``"3d"`` (the seed's Euclidean distance between
+    the contact points; the reference stays horizontal, on a level floor the same)."""
     rec = rec or shank.rec
     trial = Trial(subject="S02", trial="Walk-1", **{shank.side: rec})
     leg = process_trial(trial, base=params).legs[shank.side]
@@ -207,9 +213,10 @@ def run_seed(shank: Shank, params: LegParams, rec: LegRecording | None = None) -
     r0 = s.i_start * k - shank.offset
     r1 = s.i_end * k - shank.offset
     j = RR.match(r0, r1, shank.ref)
-    m = (j >= 0) & np.isfinite(s.length_horizontal_m)
+    imu_all = s.length_m if length == "3d" else s.length_horizontal_m
+    m = (j >= 0) & np.isfinite(imu_all)
     ref_m = shank.ref.length_m[j[m]]
-    imu_m = s.length_horizontal_m[m]
+    imu_m = imu_all[m]
     turn = shank.ref.turn_deg[j[m]]
     df = pd.DataFrame(
         {
@@ -275,6 +282,12 @@ def stance_kinematics(shank: Shank, run: SeedRun, vicon: pd.DataFrame) -> dict:
     d = d[ok]
     est = np.linalg.norm(res.position_m[d["b"], :2] - res.position_m[d["a"], :2], axis=1)
     truth_eps = (est - d["ref_m"].to_numpy()) / d["ref_m"].to_numpy() * 100.0
+    # the check of the machinery: the markers' own velocity held in stance instead of zero
+    v = np.zeros_like(p)
+    v[:-1] = np.diff(p, axis=0) * FS_HZ
+    held = integrate(_second_difference(p, FS_HZ), st, FS_HZ, stance_velocity_m_s=v)
+    est_v = np.linalg.norm(held.position_m[d["b"], :2] - held.position_m[d["a"], :2], axis=1)
+    held_eps = (est_v - d["ref_m"].to_numpy()) / d["ref_m"].to_numpy() * 100.0
     # the seed's own reference: the sensor point (the plate) between the IMU's stride points
     own = np.linalg.norm(p[d["b"], :2] - p[d["a"], :2], axis=1)
     own_eps = (d["imu_m"].to_numpy() - own) / own * 100.0
@@ -287,6 +300,7 @@ def stance_kinematics(shank: Shank, run: SeedRun, vicon: pd.DataFrame) -> dict:
         "stance_travel_pct": float(travelled[sw].sum() / travelled[walk].sum() * 100.0),
         "zupt_on_truth_pct": float(np.mean(truth_eps)) if truth_eps.size else np.nan,
         "imu_vs_sensor_point_pct": float(np.mean(own_eps)) if own_eps.size else np.nan,
+        "zupt_markers_velocity_pct": float(np.mean(held_eps)) if held_eps.size else np.nan,
     }
 
 
@@ -319,7 +333,7 @@ def resampled(rec: LegRecording, fs_hz: float) -> LegRecording:
 SEARCH = {
     "threshold_g": THRESHOLDS_G,
     "lp_cutoff_hz": (2.0, 5.0, 10.0),
-    "gate_deg_s": (None, 40.0, 80.0),
+    "gate_deg_s": (None, 30.0, 40.0, 60.0, 80.0),
     "ahrs": ("mahony", "vqf"),
     "filter_edge": ("matlab", "rest"),
     "stride_point": ("contact", "stance"),
@@ -425,11 +439,11 @@ def measure(data: Path, search: bool = True, log=print) -> dict:
     """Every figure of the report, as tables (see the module docstring)."""
     shanks = load_shanks(data)
     vicon = _vicon(data)
-    readings = {**READINGS, "pivot (gaitcal)": PIVOT}
+    readings = {**READINGS, "as written, 3D": SEED_AS_WRITTEN, "pivot (gaitcal)": PIVOT}
     main_rows, kin_rows = [], []
     for sh in shanks:
         for lab, p in readings.items():
-            r = run_seed(sh, p)
+            r = run_seed(sh, p, length="3d" if lab.endswith("3D") else "horizontal")
             row = {
                 "segment": sh.segment,
                 "place": place(sh.segment),
@@ -635,10 +649,12 @@ def print_verdict(res: dict) -> None:
         "  - The plain update on the markers' own motion of the sensor point (exact"
         " kinematics, the same stance and stride points) under-reads more still:"
         f" {_span(k_low.zupt_on_truth_pct)} % low, {_span(k_mid.zupt_on_truth_pct)} % at"
-        " mid-shank; the real sensor's data make up part of it, so a simulator that"
-        " integrates exact kinematics under-reads a shank more than the real one at the same"
-        " height. The seed's reference (the sensor point between the IMU's own stride"
-        f" points) gives the same: {_span(k_low.imu_vs_sensor_point_pct)} % low,"
+        " mid-shank: the real sensor's own data lose less than the markers' motion says"
+        " (left unexplained here; the same integration given the markers' stance velocity"
+        f" instead of zero returns the reference: {_span(k.zupt_markers_velocity_pct)} %)."
+        " The seed's reference (the sensor"
+        " point between the IMU's own stride points) gives the same errors as the ankle's:"
+        f" {_span(k_low.imu_vs_sensor_point_pct)} % low,"
         f" {_span(k_mid.imu_vs_sensor_point_pct)} % mid."
     )
     rate = res["rate256"].merge(
@@ -648,8 +664,10 @@ def print_verdict(res: dict) -> None:
     least = (
         float(res["verdict"].query("place.str.startswith('mid')").least_under_read_pct.min())
         if "verdict" in res
-        else float(-mid.straight_mean_pct.max())
+        else np.nan
     )
+    d3 = main[main["reading"] == "as written, 3D"].set_index("segment")
+    three_d = float(np.max(np.abs(d3.straight_mean_pct - seed.straight_mean_pct)))
     dft = main[main["reading"] == "--defaults seed"]
     need = (
         100.0
@@ -667,10 +685,16 @@ def print_verdict(res: dict) -> None:
         " above the ankle, as the LowLeg sensors); with the bracelet at mid-shank"
         f" ({mid.height_fit_m.min():.2f}-{mid.height_fit_m.max():.2f} m) it must have corrected"
         f" the length by {need.min():+.0%} to {need.max():+.0%} (a scale, or a stance velocity"
-        " such as omega x r): of the plain-ZUPT settings that measure the straight strides"
-        " (threshold, stance filter, rate gate, AHRS, filter edges, stride points), none"
-        f" comes within {least:.0f} % of the reference there, and the seed's 256 Hz changes"
-        f" the error by {rate_shift:.1f} points at most."
+        " such as omega x r)."
+        + (
+            " Of the plain-ZUPT settings that measure the straight strides (threshold, stance"
+            " filter, rate gate, AHRS, filter edges, stride points) none comes within"
+            f" {least:.0f} % of the reference there."
+            if "verdict" in res
+            else " (The settings search runs without --no-search.)"
+        )
+        + f" The seed's 256 Hz changes the error by {rate_shift:.1f} points at most, its 3D"
+        f" length by {three_d:.1f}."
     )
 
 

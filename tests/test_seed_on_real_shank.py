@@ -74,8 +74,11 @@ def test_the_under_read_is_the_sensors_motion_in_stance(shanks, seed_runs):
         assert 0.1 < k["stance_share_of_stride"] < 0.45  # measured 0.22-0.30
         # the markers' speed of the sensor point and |omega| r agree within 40 %
         assert 0.6 < k["speed_omega_r_m_s"] / k["speed_markers_m_s"] < 1.4
-        # the plain update on the markers' own motion under-reads as well (-10.5 to -31.9 %)
+        # the plain update on the markers' own motion under-reads as well (-10.5 to -31.9 %),
+        # while the same integration holding their stance velocity returns the reference
+        # (measured -2.8 to +0.1 %)
         assert k["zupt_on_truth_pct"] < -5.0
+        assert abs(k["zupt_markers_velocity_pct"]) < 4.5
     for side in "LR":
         assert (
             kin[f"{side}_LowLeg2"]["speed_markers_m_s"]
