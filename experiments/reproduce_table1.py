@@ -409,6 +409,23 @@ def verdict_lines(ours, ours_low, beside, real, reading: str, truth) -> list[str
                 f" {sim_sd / rr.straight_sd_pct.min():.1f}x to"
                 f" {sim_sd / rr.straight_sd_pct.max():.1f}x the real one."
             )
+    if real is not None and len(beside) == 2:
+        (pl0, h0, s0), (pl1, h1, s1) = sorted(beside, key=lambda b: b[1])
+        r = real[real["reading"] == reading]
+        sim_slope = (np.mean([s1[x][0] for x in s1]) - np.mean([s0[x][0] for x in s0])) / (
+            (h1 - h0) * 100.0
+        )
+        real_slope = (
+            r[r["place"] == pl1].straight_mean_pct.mean()
+            - r[r["place"] == pl0].straight_mean_pct.mean()
+        ) / (
+            (r[r["place"] == pl1].height_fit_m.mean() - r[r["place"] == pl0].height_fit_m.mean())
+            * 100.0
+        )
+        out.append(
+            f"The error against the sensor height: simulated {sim_slope:+.2f} points per cm,"
+            f" real {real_slope:+.2f} points per cm (between the two heights)."
+        )
     sd_ok = side_low.eps_sd_pct.between(*SEED_SD_RANGE_PCT).all()
     mean_ok = side_low.eps_mean_pct.abs().between(*SEED_MEAN_RANGE_PCT).all()
     why = [] if sd_ok else ["the simulated stride-to-stride spread is too small"]
