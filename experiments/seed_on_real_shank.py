@@ -2,11 +2,11 @@
 
 The seed (Visi et al. 2017) reports 0.4-5.7 % mean stride-length error (SD 1.3-2.7 %)
 from shank IMUs with a plain zero-velocity update; on the simulated shank the same
-algorithm under-reads by 20 % and more. This experiment measures on the real shanks of
+algorithm under-reads by several times that. This experiment measures on the real shanks of
 ``../shared/data/neura-sparse-sample`` (one healthy walker, Xsens at 100 Hz, Vicon joint
 centres row for row) what the seed's algorithm does there, and why::
 
-    python experiments/seed_on_real_shank.py [--data ../shared/data] [--out DIR]
+    python experiments/seed_on_real_shank.py [--data ../shared/data] [--out DIR] [--no-search]
 
 It prints, per shank sensor (both shanks, both sensor places):
 
@@ -19,13 +19,16 @@ It prints, per shank sensor (both shanks, both sensor places):
    with the seed's settings read two ways: ``as written`` (0.05 g on the acceleration
    alone, MATLAB's filter edges, lengths at the contacts) and gaitcal's ``--defaults
    seed`` (the same threshold, ZUPT and AHRS, with gaitcal's angular-rate gate, rest-
-   level filter and lengths in stance);
+   level filter and lengths in stance); beside them the seed's 3D length and gaitcal's
+   shank default (the pivot update: ``omega x r`` held in stance instead of zero);
 3. what the shank does in the detected stance: stance share of each stride, the angular
    rate there, the sensor's true speed there (from the markers and as ``|omega| r``), the
    distance it travels in stance, and the error the plain update makes on the sensor's
    *true* motion (marker acceleration integrated by :func:`pipeline.integration.integrate`
-   with the same stance and stride points): the part of the error that no device, clock
-   or threshold tuning removes;
+   with the same stance and stride points: the error with exact data), and the same
+   integration holding the markers' stance velocity (a check that returns the reference);
+   the IMU's error against the sensor point between its own stride points (the seed's
+   reference) beside the one against the ankle;
 4. the error against the threshold (0.01-0.5 g) and the sensor height;
 5. every plain-ZUPT setting the seed's text leaves open (threshold, stance filter, AHRS,
    filter edges, stride points) with the acceleration alone for stance (the seed's text)
