@@ -39,11 +39,6 @@ def _run_session(commands: list[str], cwd: Path) -> None:
         assert res.returncode == 0, f"{cmd}\n{res.stdout[-2000:]}\n{res.stderr[-2000:]}"
 
 
-def _all(path: Path) -> pd.DataFrame:
-    a = pd.read_csv(path)
-    return a[a["group"] == "all"].set_index("side")
-
-
 def test_readme_has_the_two_sessions():
     blocks = sh_blocks()
     assert len(blocks) == 2
@@ -57,12 +52,20 @@ def test_readme_has_the_two_sessions():
 @pytest.mark.slow
 def test_shank_session_and_python_example(tmp_path):
     _run_session(sh_blocks()[0], tmp_path)
-    before = _all(tmp_path / "eval" / "agreement.csv")
-    after = _all(tmp_path / "eval-cal" / "agreement.csv")
-    # what the README says: the right leg more than 1 % short before, every side within
-    # 0.5 % after the calibration
-    assert before.loc["right", "eps_mean_pct"] < -1.0
-    assert (after["eps_mean_pct"].abs() < 0.5).all(), after["eps_mean_pct"]
+    import json
+
+    # what the README says: the held-out check passed; each device's rate is fitted (the
+    # right clock's 0.4 % found, within 3 SE of the truth); the scales are kept at their
+    # priors, with the reason in the file
+    cal = json.loads((tmp_path / "cal.json").read_text())
+    assert cal["provenance"]["holdout"]["status"] == "passed"
+    truth = json.loads((tmp_path / "study" / "truth.json").read_text())
+    true_fs = {d: v["fs_effective_hz"] for d, v in truth["devices"].items()}
+    for dev, entry in cal["devices"].items():
+        fs = entry["fs_effective_hz"]
+        assert fs["se"] is not None and abs(fs["value"] - true_fs[dev]) < 3 * fs["se"], dev
+        assert entry["scale"]["value"] == 1.0 and "not determined" in entry["scale"]["reason"]
+    assert (tmp_path / "eval-cal" / "agreement.csv").is_file()
     for name in ("trials.csv", "strides-cal.csv", "cal.json"):
         assert (tmp_path / name).is_file()
     assert any((tmp_path / "figs").glob("*_trajectory.png"))
