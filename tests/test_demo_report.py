@@ -123,3 +123,22 @@ def test_an_objective_without_a_calibration_is_named_in_the_report(tmp_path, cap
     report = (tmp_path / "report.md").read_text()
     assert "**endpoint** (" in report and f"no calibration written: {reason}" in report
     assert "| endpoint |" not in report  # no row for what was not fitted
+
+
+def test_a_bias_removed_with_a_slightly_wider_sd_is_not_called_noise():
+    """The demo's own figures (paper seed 0, test trials): the left bias -13.6 -> -3.6 mm
+    with the SD 11.4 -> 12.0 mm is a smaller RMS error, not a change to explain; the right
+    bias -7.1 -> +15.3 mm is."""
+    from calib.commands.demo import _grew
+
+    table = pd.DataFrame(
+        [
+            ("none", "left", -13.6, 11.4),
+            ("mocap", "left", -3.6, 12.0),
+            ("none", "right", -7.1, 34.2),
+            ("mocap", "right", 15.3, 31.4),
+        ],
+        columns=["calibration", "side", "eps_mean_mm", "eps_sd_mm"],
+    )
+    assert not _grew(table, "mocap", "left")
+    assert _grew(table, "mocap", "right")

@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import argparse
 
+import numpy as np
+
 from . import _options
 
 
@@ -361,10 +363,15 @@ def _before_after(out, ev0, evaluations, calibrations, test_names, skipped=None)
 
 
 def _grew(table, objective: str, side: str) -> bool:
-    """Whether ``objective``'s |bias| or SD on ``side`` is larger than uncalibrated."""
+    """Whether ``objective``'s |bias| or RMS error (bias and SD together) on ``side`` is
+    larger than uncalibrated (a bias removed at the cost of a slightly wider SD is not)."""
     rows = table.set_index(["calibration", "side"])
     a, b = rows.loc[(objective, side)], rows.loc[("none", side)]
-    return bool(abs(a["eps_mean_mm"]) > abs(b["eps_mean_mm"]) or a["eps_sd_mm"] > b["eps_sd_mm"])
+
+    def rms(r) -> float:
+        return float(np.hypot(r["eps_mean_mm"], r["eps_sd_mm"]))
+
+    return bool(abs(a["eps_mean_mm"]) > abs(b["eps_mean_mm"]) or rms(a) > rms(b))
 
 
 def _report(table, same: str, effects: dict, test_names) -> str:
