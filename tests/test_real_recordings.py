@@ -3,28 +3,13 @@ and its stride matching on synthetic intervals."""
 
 from __future__ import annotations
 
-import importlib.util
-import sys
-
 import numpy as np
 import pandas as pd
 import pytest
 
-from tests.conftest import ROOT, SHARED_DATA, shared_file
+from tests.conftest import SHARED_DATA, experiment, shared_file
 
-
-def _harness():
-    name = "real_recordings_harness"
-    if name in sys.modules:
-        return sys.modules[name]
-    spec = importlib.util.spec_from_file_location(name, ROOT / "experiments" / "real_recordings.py")
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[name] = mod
-    spec.loader.exec_module(mod)
-    return mod
-
-
-R = _harness()
+R = experiment("real_recordings", "real_recordings_harness")
 PYSHOE = (
     pd.read_csv(SHARED_DATA / "pyshoe-vicon" / "manifest.csv")["trial"].tolist()
     if (SHARED_DATA / "pyshoe-vicon" / "manifest.csv").exists()

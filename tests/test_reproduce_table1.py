@@ -3,27 +3,12 @@ tables that break each part of its pattern."""
 
 from __future__ import annotations
 
-import importlib.util
-import sys
-
 import pandas as pd
 import pytest
 
-from tests.conftest import ROOT, SHARED_DATA
+from tests.conftest import SHARED_DATA, experiment
 
-
-def _experiment():
-    name = "reproduce_table1"
-    if name in sys.modules:
-        return sys.modules[name]
-    spec = importlib.util.spec_from_file_location(name, ROOT / "experiments" / f"{name}.py")
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[name] = mod
-    spec.loader.exec_module(mod)
-    return mod
-
-
-T = _experiment()
+T = experiment("reproduce_table1")
 
 
 def _as_ours(table: list[tuple]) -> pd.DataFrame:

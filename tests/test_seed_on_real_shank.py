@@ -9,27 +9,12 @@ same strides by -0.1 to +1.4 %; in the detected stance the shank turns at 38-46 
 
 from __future__ import annotations
 
-import importlib.util
-import sys
-
 import numpy as np
 import pytest
 
-from tests.conftest import ROOT, SHARED_DATA, shared_file
+from tests.conftest import SHARED_DATA, experiment, shared_file
 
-
-def _experiment():
-    name = "seed_on_real_shank"
-    if name in sys.modules:
-        return sys.modules[name]
-    spec = importlib.util.spec_from_file_location(name, ROOT / "experiments" / f"{name}.py")
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[name] = mod
-    spec.loader.exec_module(mod)
-    return mod
-
-
-E = _experiment()
+E = experiment("seed_on_real_shank")
 
 
 @pytest.fixture(scope="module")

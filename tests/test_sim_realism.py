@@ -228,18 +228,9 @@ def test_foot_is_never_still_in_foot_flat_yet_stays_in_place():
 
 
 def _realism_harness():
-    import importlib.util
-    import sys
+    from conftest import experiment
 
-    from conftest import ROOT
-
-    name = "realism_harness"
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, ROOT / "experiments" / "realism.py")
-        mod = importlib.util.module_from_spec(spec)
-        sys.modules[name] = mod
-        spec.loader.exec_module(mod)
-    return sys.modules[name]
+    return experiment("realism", "realism_harness")
 
 
 @pytest.fixture(scope="module")
