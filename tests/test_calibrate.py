@@ -804,18 +804,12 @@ def test_holdout_check_passes_and_the_file_records_it(holdout_run, mocap_fit):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason=(
-        "issue 18, open: on issue 16's simulator the one-trial folds leave the left leg at"
-        " +0.52 % (SD 0.59 %) on its held-out trials, from +1.01 % (right -0.88 -> -0.00 %);"
-        " a plain fit on T01 alone corrects T02's left to +0.02 %, so one fold's fit (on T02,"
-        " warm-started and padded) is the one that misses"
-    ),
-)
 def test_held_out_mean_error_is_within_0_3_percent_after(holdout_run):
     """The issue's goal on held-out trials (|mean| within 0.5 %; 0.3 % on this clean
-    small case): every leg after its fold's calibration."""
+    small case): every leg after its fold's calibration. Each fold fits one trial, where
+    neither stance threshold is determined; held first, they leave the scales determined
+    (with the thresholds free the left scale was held too, and the fold on T01 left T02's
+    left leg +1.0 % long)."""
     hold = holdout_run[3]
     for g in hold["legs"]:
         assert abs(g["after"]["eps_mean_pct"]) < 0.3, g
@@ -884,3 +878,19 @@ def test_fewer_residuals_than_values_determine_nothing():
     J = np.random.default_rng(0).normal(size=(5, 3))
     _, se, reasons = _uncertainty(problem, u, r, J)
     assert reasons == (None, None, None) and np.isfinite(se).all()
+
+
+def test_undetermined_thresholds_are_held_before_the_values_they_trade_off_with():
+    """Of the values not determined, the stance thresholds are held first (their freedom
+    inflates the scale's and rate's errors); with no threshold among them, all are."""
+    from calib.calibrate.rounds import _first_to_hold
+    from calib.fit import Param
+
+    params = (
+        Param("fs", "BR01-L", "left", 256.0),
+        Param("scale", "BR01-L", "left", 1.0),
+        Param("threshold", "H01", "left", 0.5),
+    )
+    weak = {1: "scale", 2: "threshold"}
+    assert _first_to_hold(params, weak) == {2: "threshold"}
+    assert _first_to_hold(params, {0: "fs", 1: "scale"}) == {0: "fs", 1: "scale"}

@@ -69,8 +69,10 @@ def calibrate(
 
     A value the data do not determine (no standard error, or one that moves the mean
     stride length of a leg by more than :data:`STRIDE_SE_TOL_PCT`) is not exported as
-    fitted: it is fixed at its prior and the others are fitted again (twice at most), so
-    the file's values are the ones fitted together.
+    fitted: it is fixed at its prior and the others are fitted again (the stance thresholds
+    first, whose freedom inflates the errors of the values they trade off with; then the
+    rest), until every free value is determined, so the file's values are the ones fitted
+    together.
 
     Parameters
     ----------
@@ -108,11 +110,12 @@ def calibrate(
     if prior_note:
         setup = replace(setup, notes=(*setup.notes, prior_note))
     cal, setup, held = _fit_holding_thresholds(setup, spec)
-    for _ in range(2):
+    while True:  # each round holds one value or more: ends within the free values' number
         effects = stride_effects(cal)
         weak = _weak(cal, effects)
         if not weak:
             break
+        weak = _first_to_hold(setup.problem.params, weak)
         params = tuple(
             replace(p, free=False, init=float(setup.priors[i]), reason=weak[i]) if i in weak else p
             for i, p in enumerate(setup.problem.params)
@@ -136,6 +139,19 @@ def calibrate(
             f" or one standard error moves strides by more than {STRIDE_SE_TOL_PCT:g} %)"
         )
     return replace(cal, notes=tuple(notes), stride_se_pct=effects)
+
+
+def _first_to_hold(params, weak: dict[int, str]) -> dict[int, str]:
+    """Of the values not determined, the ones to hold this round: the stance thresholds
+    alone where any is among them, else all.
+
+    A threshold the data do not pin trades off with the scale and rate of its leg, so
+    their standard errors are inflated while it is free: held at the mount's default, it
+    may leave them determined (paper preset seed 3, wearer H01 fitted on T01 alone: with
+    both thresholds free the left scale's SE moved strides by more than 0.5 % and the
+    scale was held too, leaving the other trial's left leg +1.0 % long)."""
+    thresholds = {i: why for i, why in weak.items() if params[i].kind == "threshold"}
+    return thresholds or weak
 
 
 def _with_params(setup: Setup, params) -> Setup:
