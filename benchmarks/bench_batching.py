@@ -38,8 +38,8 @@ def run():
         for s in subjects
     ]
     T = F.DEFAULT_TEMPERATURES[0]
-    n_free = int(pad[0].free.sum())
-    u0 = jnp.zeros(n_free)
+    n_u = len(pad[0].params)  # the solver's vector: one entry per parameter
+    u0 = jnp.zeros(n_u)
 
     def live(problem):  # the residuals that are not padding, in order
         r = F.residual_vector(problem, u0, T)
@@ -52,7 +52,7 @@ def run():
     stacked = jax.tree_util.tree_map(
         lambda *xs: jnp.stack(xs) if isinstance(xs[0], jax.Array) else xs[0], *args
     )
-    U0 = jnp.zeros((k, n_free))
+    U0 = jnp.zeros((k, n_u))
 
     def lm(u, a):
         sol = optx.least_squares(

@@ -60,10 +60,8 @@ def _counting_residual_fn():
         return r, dr
 
     def fn(u, args):
-        (data, targets, init, lo, hi, free_idx, index, rate_idx, temperature, settings, weights) = (
-            args
-        )
-        vals = F._values(init, lo, hi, free_idx, u)
+        (data, targets, init, lo, hi, free, index, rate_idx, temperature, settings, weights) = args
+        vals = F._values(init, lo, hi, free, u)
         return counted(
             data, leg_values(vals, index), vals[rate_idx], targets, temperature, settings, weights
         )

@@ -64,14 +64,14 @@ def _runtime_cost_fn(problem, legs, spec):
     from pipeline.process import process_leg
 
     init, lo, hi = F._init_bounds(problem)
-    free_idx = jnp.asarray(np.flatnonzero(problem.free))
+    free = jnp.asarray(problem.free)
     t = problem.targets
     L, S = t.ref_mask.shape
     every_slot = np.ones((L, S), bool)
     w = np.sqrt(problem.weights["mocap"])
 
     def values(u):
-        return np.asarray(F._values(init, lo, hi, free_idx, jnp.asarray(u, float)))
+        return np.asarray(F._values(init, lo, hi, free, F.full_u(problem, jnp.asarray(u, float))))
 
     def cost(vals):
         length, length_h, dur = np.zeros((L, S)), np.zeros((L, S)), np.zeros((L, S))
@@ -133,6 +133,7 @@ def run():
     problem, legs, spec, runtime_first_s = _fit_problem()
     T = F.DEFAULT_TEMPERATURES[-1]
     n_free = int(problem.free.sum())
+    assert n_free == len(problem.params)  # every value free: u is per free value and per value
     u0 = np.zeros(n_free)
     n_strides = int(np.asarray(problem.batch.data.stride_mask).sum())
     print(

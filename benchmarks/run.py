@@ -2,7 +2,7 @@
 
 Each section prints its numbers; nothing here is a test. Run one section with
 ``python benchmarks/run.py pipeline`` (sections: pipeline, command, memory, twin, fit,
-cohort; ``batching`` runs inside cohort, in a process of one XLA thread). Section
+calibrate, cohort; ``batching`` runs inside cohort, in a process of one XLA thread). Section
 ``NAME`` is ``benchmarks/bench_NAME.py``'s ``run()``; what they share is in
 ``bench_common.py``.
 """
@@ -27,11 +27,12 @@ SECTIONS = {
     "memory": "bench_memory",
     "twin": "bench_twin",
     "fit": "bench_fit",
+    "calibrate": "bench_calibrate",
     "cohort": "bench_cohort",
     "batching": "bench_batching",
 }
 #: run by ``make bench`` without arguments (batching runs inside cohort, one thread)
-DEFAULT = ("pipeline", "command", "memory", "twin", "fit", "cohort")
+DEFAULT = ("pipeline", "command", "memory", "twin", "fit", "calibrate", "cohort")
 
 
 def main(argv: list[str]) -> None:

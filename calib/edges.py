@@ -10,7 +10,7 @@ import numpy as np
 
 from ._bounded import logit_bounded
 from ._jax import jnp
-from .problem import FitProblem, Param
+from .problem import FitProblem, Param, full_u
 from .residual import Residual, compiled, residual_args, residual_fn
 
 __all__ = ["ONE_SIDED_FACTOR", "Edge", "one_sided_edges"]
@@ -108,7 +108,8 @@ def one_sided_edges(
 ) -> tuple[Edge, ...]:
     """For each free threshold with a standard error (and no reason against it), the cost
     at ``value +- 2 se`` with the other values held, against the Gauss-Newton quadratic of
-    the Jacobian at ``u`` (the fit's parameters; ``r`` and ``J`` there if known).
+    the Jacobian at ``u`` (the fit's parameters, per free parameter or per parameter;
+    ``r`` and ``J`` there if known, ``J`` with a column per free parameter).
     :func:`solve` runs it at its result, whose standard errors come from the same ``J``;
     at another point the local curvature of the hard-limit cost says little, so the check
     means nothing there. Costs two residuals per such threshold (and the Jacobian if not
@@ -125,9 +126,11 @@ def one_sided_edges(
     args = residual_args(problem, temperature)
     value, jacobian = compiled(residual)
     u0 = np.asarray(u, float)
+    if u0.shape != (free.size,):  # given per parameter: the free ones' entries
+        u0 = u0[free]
     if r is None or J is None:
-        r = np.asarray(value(jnp.asarray(u0), args))
-        J = np.asarray(jacobian(jnp.asarray(u0), args))
+        r = np.asarray(value(full_u(problem, u0), args))
+        J = np.asarray(jacobian(full_u(problem, u0), args))[:, free]
     cost = float(0.5 * r @ r)
     if not (np.isfinite(cost) and cost > 0 and np.all(np.isfinite(J))):
         return ()
@@ -144,7 +147,7 @@ def one_sided_edges(
             du = float(logit_bounded(v, lo, hi) - z0)
             uu = u0.copy()
             uu[j] += du
-            rr = np.asarray(value(jnp.asarray(uu), args))
+            rr = np.asarray(value(full_u(problem, uu), args))
             rise = float((0.5 * rr @ rr - cost) / cost)
             ends.append(
                 (v, rise, float(g[j] * du / cost), float(0.5 * h[j] * du * du / cost), v != want)

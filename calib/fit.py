@@ -21,6 +21,8 @@ The residual is an argument of :func:`solve` (and of the functions it calls):
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -39,6 +41,7 @@ from .problem import (  # noqa: F401  (re-exported)
     Param,
     _init_bounds,
     _values,
+    full_u,
 )
 from .residual import (  # noqa: F401  (re-exported: the fit's residual and its helpers)
     Residual,
@@ -138,9 +141,10 @@ class FitResult:
 def residual_vector(
     problem: FitProblem, u, temperature: float, *, residual: Residual = residual_fn
 ) -> np.ndarray:
-    """``residual`` at parameters ``u`` and a stance temperature (m/s^2), as numpy."""
+    """``residual`` at parameters ``u`` (:func:`~calib.problem.full_u`: per parameter, or
+    per free parameter) and a stance temperature (m/s^2), as numpy."""
     value, _ = compiled(residual)
-    return np.asarray(value(jnp.asarray(u), residual_args(problem, temperature)))
+    return np.asarray(value(full_u(problem, u), residual_args(problem, temperature)))
 
 
 def _least_squares(u0, args, max_steps: int, residual: Residual = residual_fn):
@@ -179,6 +183,7 @@ def solve(
     threshold_starts: tuple[float, ...] = (1.0, 0.6, 1.6),
     max_steps: int = 40,
     residual: Residual = residual_fn,
+    progress: Callable[[str], None] | None = None,
 ) -> FitResult:
     """Fit the free parameters; see the module docstring.
 
@@ -196,6 +201,8 @@ def solve(
     residual:
         ``residual(u, args) -> r``, ``args`` from :func:`residual_args`; every
         evaluation of the fit (solver, costs, Jacobian, edges) goes through it.
+    progress:
+        Called with a line after each start and each temperature (cost, steps, seconds).
 
     Raises
     ------
@@ -205,15 +212,19 @@ def solve(
     n_free = int(problem.free.sum())
     if n_free == 0:
         raise FitError("nothing to fit: every parameter is fixed")
-    kinds = [p.kind for p in problem.params if p.free]
-    is_thr = np.array([k == "threshold" for k in kinds])
-    u_zero = jnp.zeros(n_free)
+    # the solver's vector has an entry per parameter, the fixed ones masked: fits of one
+    # problem that fix different values share the compiled solver
+    free = problem.free
+    is_thr = np.array([p.kind == "threshold" for p in problem.params]) & free
+    u_zero = jnp.zeros(len(problem.params))
     r0 = residual_vector(problem, u_zero, temperatures[-1], residual=residual)
     cost_before = float(0.5 * r0 @ r0)
     best = None
     starts = threshold_starts if is_thr.any() else (1.0,)
-    init, lo, hi = (np.asarray(a)[problem.free] for a in _init_bounds(problem))
-    for mult in starts:  # the starts compete at the softest temperature ...
+    init, lo, hi = (np.asarray(a) for a in _init_bounds(problem))
+    say = progress or (lambda line: None)
+    for k, mult in enumerate(starts):  # the starts compete at the softest temperature ...
+        t_start = time.perf_counter()
         target = np.clip(init * mult, lo + 1e-3 * (hi - lo), hi - 1e-3 * (hi - lo))
         u = jnp.asarray(
             np.where(is_thr, logit_bounded(target, lo, hi) - logit_bounded(init, lo, hi), 0.0)
@@ -223,20 +234,34 @@ def solve(
         )
         r = residual_vector(problem, sol.value, temperatures[0], residual=residual)
         cost = float(0.5 * r @ r)
+        say(
+            f"start {k + 1}/{len(starts)}"
+            + (f" (thresholds x {mult:g})" if is_thr.any() else "")
+            + f" at {temperatures[0]:g} m/s^2: cost {cost_before:.4g} -> {cost:.4g} "
+            f"({int(sol.stats['num_steps'])} steps, {time.perf_counter() - t_start:.0f} s)"
+        )
         if np.isfinite(cost) and (best is None or cost < best[0]):
             best = (cost, sol.value, ok, int(sol.stats["num_steps"]), name)
     if best is None:
         raise FitError("every start of the fit gave a non-finite cost")
     _, u, ok_all, steps, name = best
     for T in temperatures[1:]:  # ... and the best one is annealed to the hard limit
+        t_start = time.perf_counter()
         sol, ok, name = _least_squares(u, residual_args(problem, T), max_steps, residual)
         u = sol.value
         steps += int(sol.stats["num_steps"])
         ok_all &= ok
+        if progress is not None:
+            r = residual_vector(problem, u, T, residual=residual)
+            say(
+                f"annealed to {T:g} m/s^2: cost {float(0.5 * r @ r):.4g} "
+                f"({int(sol.stats['num_steps'])} steps, {time.perf_counter() - t_start:.0f} s)"
+            )
     args = residual_args(problem, temperatures[-1])
     value, jacobian = compiled(residual)
     r = np.asarray(value(u, args))
-    J = np.asarray(jacobian(u, args))
+    J = np.asarray(jacobian(u, args))[:, free]  # the fixed values' columns are zero
+    u = np.asarray(u)[free]
     cost = float(0.5 * r @ r)
     gain = gauss_newton_gain(J, r)
     converged, msg = convergence(ok_all, gain)

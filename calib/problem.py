@@ -18,7 +18,7 @@ from ._jax import jnp
 from .batch import Batch
 from .objectives import Targets
 
-__all__ = ["BOUNDS", "Param", "FitProblem"]
+__all__ = ["BOUNDS", "Param", "FitProblem", "full_u"]
 
 #: Range of each kind of value, as (low, high); rates relative to the nominal rate.
 BOUNDS = {
@@ -75,8 +75,26 @@ class FitProblem:
         return np.array([p.free for p in self.params])
 
     def values(self, u) -> jnp.ndarray:
+        """Physical values at ``u`` (:func:`full_u`: one entry per parameter, or per free
+        one)."""
         init, lo, hi = _init_bounds(self)
-        return _values(init, lo, hi, jnp.asarray(np.flatnonzero(self.free)), jnp.asarray(u))
+        return _values(init, lo, hi, jnp.asarray(self.free), full_u(self, u))
+
+
+def full_u(problem: FitProblem, u) -> jnp.ndarray:
+    """The solver's vector, one entry per parameter (fixed ones ignored), from ``u`` given
+    per parameter or per free parameter (in the parameters' order).
+
+    The solver works on every parameter, the fixed ones masked (:func:`_values`), so that
+    fits of one problem that fix different values share their compiled functions."""
+    u = jnp.asarray(u)
+    n = len(problem.params)
+    if u.shape == (n,):
+        return u
+    free = np.flatnonzero(problem.free)
+    if u.shape != (free.size,):
+        raise ValueError(f"u has shape {u.shape}: expected ({n},) or ({free.size},)")
+    return jnp.zeros(n, u.dtype).at[jnp.asarray(free)].set(u, unique_indices=True)
 
 
 def _init_bounds(problem: FitProblem):
@@ -86,9 +104,10 @@ def _init_bounds(problem: FitProblem):
     return jnp.asarray(init), jnp.asarray(lo), jnp.asarray(hi)
 
 
-def _values(init, lo, hi, free_idx, u):
-    """Physical values: ``init`` for fixed entries, the bounded map of ``u`` for free ones."""
+def _values(init, lo, hi, free, u):
+    """Physical values: ``init`` where ``free`` (a mask, one entry per parameter) is
+    False, the bounded map of ``u`` (one entry per parameter) where it is True; a fixed
+    entry's ``u`` is ignored (its derivative is zero)."""
     z0 = logit_bounded(init, lo, hi)
-    shift = jnp.zeros_like(init).at[free_idx].set(u, unique_indices=True)
-    free = jnp.zeros(init.shape, bool).at[free_idx].set(True, unique_indices=True)
+    shift = jnp.where(free, u, 0.0)
     return jnp.where(free, sigmoid_bounded(z0 + shift, lo, hi), init)

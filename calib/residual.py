@@ -13,7 +13,6 @@ from collections.abc import Callable
 
 import equinox as eqx
 import jax
-import numpy as np
 
 from ._jax import jnp
 from .batch import leg_values
@@ -22,11 +21,12 @@ from .problem import FitProblem, _init_bounds, _values
 from .twin import batch_differentiable
 
 
-# The fit's weighted residuals (calib.objectives.residuals) at parameters u, (n_free,),
-# with args from residual_args: the default residual of solve (public as residual_fn).
+# The fit's weighted residuals (calib.objectives.residuals) at parameters u, one entry per
+# parameter (the fixed ones masked by ``free``), with args from residual_args: the default
+# residual of solve (public as residual_fn).
 def _residual_fn(u, args):
-    (data, targets, init, lo, hi, free_idx, index, rate_idx, temperature, settings, weights) = args
-    vals = _values(init, lo, hi, free_idx, u)
+    (data, targets, init, lo, hi, free, index, rate_idx, temperature, settings, weights) = args
+    vals = _values(init, lo, hi, free, u)
     out = batch_differentiable(data, leg_values(vals, index), temperature, settings)
     return residuals(out, data.stride_mask, vals[rate_idx], targets, weights)
 
@@ -53,7 +53,7 @@ def _args(problem: FitProblem, temperature: float):
         init,
         lo,
         hi,
-        jnp.asarray(np.flatnonzero(problem.free)),
+        jnp.asarray(problem.free),
         jnp.asarray(problem.index),
         jnp.asarray(problem.rate_index),
         jnp.asarray(temperature),

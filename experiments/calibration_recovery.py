@@ -9,6 +9,16 @@ first half of each subject's trials and tests on the other half:
   lengths on the test trials against the true ratio (from the simulator's truth).
 
     python experiments/calibration_recovery.py [--mount shank|foot] [--seed S] [--trials N]
+
+Over many seeds (issue 18's "20 simulated paper studies with seeds nobody used before"),
+mocap objective only, one row per seed and leg group in ``--csv``::
+
+    python experiments/calibration_recovery.py --seeds 101-120 [--jobs 2] [--csv FILE]
+
+Per seed: whether the fit wrote a calibration, each fitted rate against the truth, and on
+the test trials (never fitted) the mean and SD of eps (IMU - mocap, % of the mocap stride)
+per side and group before and after; then the issue's goals over all seeds (every fit
+writes, rates within 0.05 % of the truth, held-out |mean| <= 0.5 % and SD <= 1.0 %).
 """
 
 from __future__ import annotations
@@ -19,10 +29,110 @@ import time
 import numpy as np
 
 
+def _one_seed(job) -> list[dict]:
+    """The mocap fit of one seed (see the module docstring): rows per side and group."""
+    seed, mount, n_trials, zupt = job
+    from calib._jax import enable_x64
+
+    enable_x64()
+    from calib.calibrate import CalibrationSpec, calibrate, to_calibration
+    from pipeline.agreement import evaluate_study
+    from pipeline.errors import FitError
+    from pipeline.mounts import MountSettings
+    from pipeline.sim import simulate_study
+    from pipeline.types import Study
+
+    t0 = time.perf_counter()
+    sim = simulate_study("paper", seed=seed, mount=mount, n_trials=n_trials)
+    names = sorted({t.trial for t in sim.study.trials})
+    fit_names, test_names = names[: len(names) // 2], names[len(names) // 2 :]
+    fit = Study(tuple(t for t in sim.study.trials if t.trial in fit_names))
+    test = Study(tuple(t for t in sim.study.trials if t.trial in test_names))
+    base = MountSettings(zupt=zupt)  # the mount's defaults, as gaitcal calibrate
+    before = evaluate_study(test, base=base).agreement
+    row0 = {"seed": seed, "status": "ok", "rate_err_pct_max": np.nan, "held": ""}
+    try:
+        cal = calibrate(fit, CalibrationSpec({"mocap": 1.0}, base=base))
+    except FitError as exc:
+        row0["status"] = f"no calibration: {exc}"
+        after = None
+    else:
+        errs = [
+            abs(cal.result.values[i] / sim.truth.devices[p.owner].fs_effective_hz - 1) * 100
+            for i, p in enumerate(cal.params)
+            if p.kind == "fs" and cal.result.determined(i)[0] is not None
+        ]
+        row0["rate_err_pct_max"] = max(errs) if errs else np.nan
+        row0["held"] = " ".join(p.name for p in cal.result.problem.params if not p.free)
+        after = evaluate_study(test, calibration=to_calibration(cal, {}), base=base).agreement
+    rows = []
+    for _, b in before.iterrows():
+        row = dict(row0, side=b["side"], group=b["group"], n_before=int(b["n"]))
+        row["mean_pct_before"], row["sd_pct_before"] = b["eps_mean_pct"], b["eps_sd_pct"]
+        if after is not None:
+            a = after[(after["side"] == b["side"]) & (after["group"] == b["group"])]
+            if len(a):
+                row["n_after"] = int(a["n"].iloc[0])
+                row["mean_pct_after"] = float(a["eps_mean_pct"].iloc[0])
+                row["sd_pct_after"] = float(a["eps_sd_pct"].iloc[0])
+        row["wall_s"] = time.perf_counter() - t0
+        rows.append(row)
+    return rows
+
+
+def _many_seeds(args, zupt: str) -> None:
+    import concurrent.futures as cf
+
+    import pandas as pd
+
+    lo, _, hi = args.seeds.partition("-")
+    seeds = list(range(int(lo), int(hi or lo) + 1))
+    jobs = [(s, args.mount, args.trials, zupt) for s in seeds]
+    t0 = time.perf_counter()
+    rows = []
+    ctx = __import__("multiprocessing").get_context("spawn")
+    with cf.ProcessPoolExecutor(args.jobs, mp_context=ctx) as pool:
+        for seed_rows in pool.map(_one_seed, jobs):
+            r = seed_rows[0]
+            print(
+                f"seed {r['seed']}: {r['status']}; rate error {r['rate_err_pct_max']:.3f} %;"
+                f" held: {r['held'] or 'none'} ({r['wall_s']:.0f} s)",
+                flush=True,
+            )
+            rows += seed_rows
+    df = pd.DataFrame(rows)
+    if args.csv:
+        df.to_csv(args.csv, index=False)
+    groups = df[df["group"] != "all"]
+    ok = df.groupby("seed")["status"].first() == "ok"
+    print(
+        f"\n{args.mount} mount, zupt {zupt}, {len(seeds)} seeds, fit on the first half of the "
+        f"trials, judged on the rest ({time.perf_counter() - t0:.0f} s)"
+    )
+    print(f"fits that wrote a calibration: {int(ok.sum())} of {len(seeds)}")
+    rate = df.groupby("seed")["rate_err_pct_max"].first()
+    print(
+        f"largest rate error against the truth: {np.nanmax(rate):.3f} % "
+        f"({int((rate <= 0.05).sum())} of {int(rate.notna().sum())} seeds within 0.05 %)"
+    )
+    for when in ("before", "after"):
+        m, sd = groups[f"mean_pct_{when}"], groups[f"sd_pct_{when}"]
+        print(
+            f"held-out, per side and group, {when}: |mean| median {np.nanmedian(m.abs()):.2f} %,"
+            f" largest {np.nanmax(m.abs()):.2f} % ({int((m.abs() <= 0.5).sum())} of "
+            f"{int(m.notna().sum())} within 0.5 %); SD median {np.nanmedian(sd):.2f} %, largest"
+            f" {np.nanmax(sd):.2f} % ({int((sd <= 1.0).sum())} of {int(sd.notna().sum())} within"
+            " 1.0 %)"
+        )
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--mount", choices=["shank", "foot"], default="shank")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seeds", help="a range of seeds, e.g. 101-120: the mocap fit of each")
+    ap.add_argument("--jobs", type=int, default=1, help="processes for --seeds")
+    ap.add_argument("--csv", help="with --seeds: the rows, one per seed, side and group")
     ap.add_argument("--trials", type=int, default=6)
     ap.add_argument(
         "--zupt",
@@ -34,6 +144,9 @@ def main(argv=None) -> None:
     from pipeline.mounts import mount_params
 
     zupt = args.zupt or mount_params(args.mount).zupt
+    if args.seeds:
+        _many_seeds(args, zupt)
+        return
 
     from calib.calibrate import CalibrationSpec, calibrate, to_calibration
     from calib.report import print_fit

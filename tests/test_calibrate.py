@@ -32,8 +32,36 @@ def sim():
 
 
 @pytest.fixture(scope="module")
-def mocap_fit(sim):
-    return calibrate(sim[1], CalibrationSpec({"mocap": 1.0}))
+def mocap_fit_progress(sim):
+    """The mocap fit of ``sim`` and the progress lines it reported."""
+    lines: list[str] = []
+    return calibrate(sim[1], CalibrationSpec({"mocap": 1.0}), progress=lines.append), lines
+
+
+@pytest.fixture(scope="module")
+def mocap_fit(mocap_fit_progress):
+    return mocap_fit_progress[0]
+
+
+@pytest.mark.slow
+def test_the_fit_reports_its_starts_temperatures_and_rounds(mocap_fit_progress):
+    """Progress per start, temperature and round (``gaitcal calibrate`` prints it on
+    stderr): what is fitted, each start's cost, the annealing, each round's cost on the
+    rebuilt structure, and the values held at their priors."""
+    cal, lines = mocap_fit_progress
+    import re
+
+    m = re.match(r"fitting (\d+) values on (\d+) leg recordings: ", lines[0])
+    assert m and int(m[2]) == len(cal.legs)
+    assert int(m[1]) >= int(cal.result.problem.free.sum())
+    assert any(line.startswith("start 1/3 (thresholds x 1) at 0.05 m/s^2: cost") for line in lines)
+    assert any(line.startswith("start 3/3 (thresholds x 1.6)") for line in lines)
+    assert any(line.startswith("annealed to 0.005 m/s^2: cost") for line in lines)
+    assert any(line.startswith("round 1: cost") for line in lines)
+    held = [p.name for p in cal.result.problem.params if not p.free]
+    if held:
+        assert any(line.startswith("held at their priors") for line in lines)
+        assert all(any(name in line for line in lines) for name in held)
 
 
 @pytest.fixture(scope="module")
@@ -337,11 +365,10 @@ def test_a_fit_that_ends_at_a_bound_is_refitted_from_a_harder_start(sim, monkeyp
     monkeypatch.setattr(R, "_fit_rounds", at_bound_by_default)
     spec = CalibrationSpec({"mocap": 1.0})
     cal = calibrate(sim[1], spec)
-    # each fit (the first, and each refit with the undetermined values at their priors)
-    # tries the default annealing, then the fallback
-    assert len(calls) >= 2 and calls == [DEFAULT_TEMPERATURES, FALLBACK_TEMPERATURES] * (
-        len(calls) // 2
-    )
+    # the first fit tries the default annealing, then the fallback; each refit with the
+    # undetermined values at their priors starts from that fit, at the hardest temperature
+    assert calls[:2] == [DEFAULT_TEMPERATURES, FALLBACK_TEMPERATURES]
+    assert all(c == FALLBACK_TEMPERATURES[-1:] for c in calls[2:])
     assert cal.result.temperature == FALLBACK_TEMPERATURES[-1]
     (note,) = [n for n in cal.notes if "refitted over" in n]
     assert "refitted over 0.02, 0.005 m/s^2" in note
@@ -720,7 +747,7 @@ def h01_manifest(sim, tmp_path_factory):
 def _calibrate_cli(monkeypatch, mocap_fit, manifest, out, *extra):
     import calib.calibrate as C
 
-    monkeypatch.setattr(C, "calibrate", lambda study, spec: mocap_fit)
+    monkeypatch.setattr(C, "calibrate", lambda study, spec, **kw: mocap_fit)
     argv = ["calibrate", str(manifest), "--objective", "mocap", "--out", str(out), *extra]
     return main(argv)
 
@@ -775,7 +802,7 @@ def holdout_run(mocap_fit, h01_manifest, tmp_path_factory):
         contextlib.redirect_stdout(o),
         contextlib.redirect_stderr(e),
     ):
-        mp.setattr(C, "calibrate", lambda study, spec: mocap_fit)
+        mp.setattr(C, "calibrate", lambda study, spec, **kw: mocap_fit)
         rc = main(["calibrate", str(h01_manifest), "--objective", "mocap", "--out", str(out)])
     hold = json.loads(out.read_text())["provenance"]["holdout"] if rc == 0 else None
     return rc, o.getvalue(), e.getvalue(), hold, out
@@ -894,3 +921,65 @@ def test_undetermined_thresholds_are_held_before_the_values_they_trade_off_with(
     weak = {1: "scale", 2: "threshold"}
     assert _first_to_hold(params, weak) == {2: "threshold"}
     assert _first_to_hold(params, {0: "fs", 1: "scale"}) == {0: "fs", 1: "scale"}
+
+
+@pytest.mark.slow
+def test_fits_that_fix_different_values_share_the_compiled_residual(mocap_fit):
+    """The solver's vector has an entry per parameter, the fixed ones masked: a value given
+    per free parameter or per parameter is the same point, a fixed entry's u is ignored,
+    and fixing one more value changes no shape, so nothing is compiled again."""
+    from calib.fit import _residual_jit, full_u, residual_vector
+
+    problem = mocap_fit.result.problem
+    free = problem.free
+    rng = np.random.default_rng(0)
+    u_free = 0.01 * rng.normal(size=int(free.sum()))
+    u_full = np.asarray(full_u(problem, u_free))
+    assert u_full.shape == (len(problem.params),)
+    assert np.array_equal(u_full[free], u_free) and not u_full[~free].any()
+    junk = np.where(free, u_full, 5.0)  # fixed entries' u is ignored
+    v = np.asarray(problem.values(u_free))
+    assert np.array_equal(v, np.asarray(problem.values(junk)))
+    assert np.array_equal(v[~free], [p.init for p in problem.params if not p.free])
+    T = mocap_fit.result.temperature
+    r = residual_vector(problem, u_free, T)
+    assert np.array_equal(r, residual_vector(problem, junk, T))
+    with pytest.raises(ValueError, match="expected"):
+        full_u(problem, np.zeros(len(problem.params) + 1))
+    i = int(np.flatnonzero(free)[0])
+    one_more = replace(
+        problem,
+        params=tuple(replace(p, free=False) if k == i else p for k, p in enumerate(problem.params)),
+    )
+    before = _residual_jit._cached._cache_size()
+    r1 = residual_vector(one_more, np.delete(u_free, 0), T)
+    assert _residual_jit._cached._cache_size() == before
+    assert np.all(np.isfinite(r1)) and r1.shape == r.shape
+
+
+def test_thresholds_at_a_bound_are_held_together_and_a_physical_value_first():
+    """:func:`_check_bounds`: every threshold at a bound comes in one error (held together,
+    one refit); a rate, scale or radius at a bound is raised before any threshold."""
+    from types import SimpleNamespace
+
+    import calib.calibrate.rounds as R
+    from calib.fit import Param
+
+    params = (
+        Param("fs", "BR01-L", "left", 256.0, nominal=256.0),
+        Param("scale", "BR01-L", "left", 1.0),
+        Param("threshold", "H01", "left", 0.5),
+        Param("threshold", "H01", "right", 0.5),
+    )
+    R._check_bounds(SimpleNamespace(values=np.array([256.0, 1.0, 0.5, 0.6])), params)
+    with pytest.raises(R._AtBound) as e:
+        R._check_bounds(SimpleNamespace(values=np.array([256.0, 1.0, 0.0501, 4.999])), params)
+    assert e.value.index == 2 and e.value.kind == "threshold"
+    assert [j for j, _ in e.value.more] == [3] and "H01 (right)" in e.value.more[0][1]
+    with pytest.raises(R._AtBound) as e:
+        R._check_bounds(SimpleNamespace(values=np.array([256.0, 1.249, 0.0501, 0.5])), params)
+    assert e.value.index == 1 and e.value.kind == "scale" and e.value.more == ()
+    fixed = (*params[:3], replace(params[3], free=False))
+    with pytest.raises(R._AtBound) as e:  # a fixed value is never at its bound
+        R._check_bounds(SimpleNamespace(values=np.array([256.0, 1.0, 0.0501, 4.999])), fixed)
+    assert e.value.more == ()

@@ -5,6 +5,8 @@ the final checks (bounds, convergence, parity with the runtime)."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from contextvars import ContextVar
 from dataclasses import replace
 
 import numpy as np
@@ -39,13 +41,36 @@ from .targets import objective_targets
 __all__ = ["calibrate", "stride_effects", "STRIDE_SE_TOL_PCT"]
 
 
+#: The progress callback of the :func:`calibrate` call running in this context (None:
+#: silent); the rounds and the solver report through :func:`_say`.
+_PROGRESS: ContextVar[Callable[[str], None] | None] = ContextVar("calibrate_progress", default=None)
+
+
+#: How the note of a fit that fell back on :data:`~calib.fit.FALLBACK_TEMPERATURES` starts
+#: (kept by the refits that start from that fit).
+_FALLBACK_NOTE = "annealed over"
+
+
+def _say(line: str) -> None:
+    f = _PROGRESS.get()
+    if f is not None:
+        f(line)
+
+
 class _AtBound(FitError):
     """A fitted value within 1 % of its range's edge: which one (its index among the
-    problem's parameters) and of what kind, where known."""
+    problem's parameters) and of what kind, where known; ``more``: the indices of the
+    other values of that kind at a bound in the same fit, with their messages."""
 
-    def __init__(self, message: str, index: int | None = None, kind: str | None = None):
+    def __init__(
+        self,
+        message: str,
+        index: int | None = None,
+        kind: str | None = None,
+        more: tuple[tuple[int, str], ...] = (),
+    ):
         super().__init__(message)
-        self.index, self.kind = index, kind
+        self.index, self.kind, self.more = index, kind, more
 
 
 #: A fitted value is exported only where one standard error of it moves the mean stride
@@ -64,15 +89,16 @@ def calibrate(
     n_buffer: int | None = None,
     n_contacts: int | None = None,
     n_legs: int | None = None,
+    progress: Callable[[str], None] | None = None,
 ) -> Calibrated:
     """Fit a study's calibration values with the JAX twin; see :mod:`calib.calibrate`.
 
     A value the data do not determine (no standard error, or one that moves the mean
     stride length of a leg by more than :data:`STRIDE_SE_TOL_PCT`) is not exported as
-    fitted: it is fixed at its prior and the others are fitted again (the stance thresholds
-    first, whose freedom inflates the errors of the values they trade off with; then the
-    rest), until every free value is determined, so the file's values are the ones fitted
-    together.
+    fitted: it is fixed at its prior and the others are fitted again from their fit (the
+    stance thresholds first, whose freedom inflates the errors of the values they trade off
+    with; then the rest), until every free value is determined, so the file's values are
+    the ones fitted together.
 
     Parameters
     ----------
@@ -87,6 +113,9 @@ def calibrate(
         (:func:`~calib.calibrate.initial_problem`; masked, the fit is the same): fits of
         the same shapes share their compiled functions (the held-out check's folds pad to
         the fit on all trials).
+    progress:
+        Called with a line at each start, temperature and round of the solver, and when
+        values are held at their priors and the rest fitted again.
 
     Returns
     -------
@@ -102,6 +131,14 @@ def calibrate(
     InputError
         Trials that the chosen objectives cannot use (no mocap for ``mocap``, ...).
     """
+    token = _PROGRESS.set(progress)
+    try:
+        return _calibrate(study, spec, n_buffer=n_buffer, n_contacts=n_contacts, n_legs=n_legs)
+    finally:
+        _PROGRESS.reset(token)
+
+
+def _calibrate(study, spec, *, n_buffer, n_contacts, n_legs) -> Calibrated:
     enable_x64()
     trials = study.trials if isinstance(study, Study) else tuple(study)
     spec = resolve_settings(spec, trials)  # the one set of settings the legs run with
@@ -109,6 +146,8 @@ def calibrate(
     setup = initial_problem(trials, spec, n_buffer=n_buffer, n_contacts=n_contacts, n_legs=n_legs)
     if prior_note:
         setup = replace(setup, notes=(*setup.notes, prior_note))
+    free = [p.name for p in setup.problem.params if p.free]
+    _say(f"fitting {len(free)} values on {len(setup.legs)} leg recordings: {', '.join(free)}")
     cal, setup, held = _fit_holding_thresholds(setup, spec)
     while True:  # each round holds one value or more: ends within the free values' number
         effects = stride_effects(cal)
@@ -116,8 +155,13 @@ def calibrate(
         if not weak:
             break
         weak = _first_to_hold(setup.problem.params, weak)
+        fitted = cal.result.values
         params = tuple(
-            replace(p, free=False, init=float(setup.priors[i]), reason=weak[i]) if i in weak else p
+            replace(p, free=False, init=float(setup.priors[i]), reason=weak[i])
+            if i in weak
+            else replace(p, init=float(fitted[i]))
+            if p.free
+            else p
             for i, p in enumerate(setup.problem.params)
         )
         if not any(p.free for p in params):
@@ -128,8 +172,16 @@ def calibrate(
                 "objective that determines them (--objective mocap, timestamps)"
             )
         held += [params[i].name for i in sorted(weak)]
-        setup = _with_params(setup, params)
-        cal, setup, more = _fit_holding_thresholds(setup, spec)
+        _say(
+            f"held at their priors (not determined): {', '.join(params[i].name for i in sorted(weak))};"
+            " fitting the rest again from their fit"
+        )
+        setup = _with_params(setup, params, spec)
+        # the rest starts from its fit: solved at the hardest temperature, from there only
+        warm = replace(spec, warm_start=tuple((p.name, p.init) for p in params if p.free))
+        first = [n for n in cal.notes if n.startswith(_FALLBACK_NOTE)]  # how it was annealed
+        cal, setup, more = _fit_holding_thresholds(setup, warm)
+        cal = replace(cal, spec=spec, notes=tuple(dict.fromkeys((*first, *cal.notes))))
         held += more
     effects = stride_effects(cal)
     notes = list(cal.notes)
@@ -154,13 +206,47 @@ def _first_to_hold(params, weak: dict[int, str]) -> dict[int, str]:
     return thresholds or weak
 
 
-def _with_params(setup: Setup, params) -> Setup:
-    """``setup`` with ``params``, each starting at its ``init`` (so a warm start's value
-    of a value now held goes back to its prior)."""
+def _with_params(setup: Setup, params, spec: CalibrationSpec) -> Setup:
+    """``setup`` with ``params``, each starting at its ``init``, and the structure rebuilt
+    by the runtime there where those values differ from the ones it was built at (a value
+    held at its prior, the rest started from their fit), so that the set-up's runtime pass
+    is the one at its values (:attr:`Setup.runs`: what the result's parity is checked on
+    where no round moves it). Where the runtime cannot run or build there, the free values
+    go back to the set-up's own starts instead."""
     params = tuple(params)
     values = np.array([p.init for p in params])
-    return replace(
+    out = replace(
         setup, params=list(params), values=values, problem=replace(setup.problem, params=params)
+    )
+    if np.array_equal(values, setup.values):
+        return out
+    legs, index = setup.legs, setup.index[: len(setup.legs)]
+    try:
+        runs = runtime_pass(legs, values, index, spec)
+        batch = build(legs, runs, setup.n_buffer, setup.n_contacts, setup.n_legs)
+        t = objective_targets(
+            legs,
+            runs,
+            index,
+            int(batch.data.stride_mask.shape[1]),
+            spec,
+            setup.rate_index,
+            check_offset=False,  # checked on the first build
+        )
+    except (InputError, FitError):
+        cold = tuple(
+            replace(p, init=float(setup.values[i])) if p.free else p for i, p in enumerate(params)
+        )
+        return replace(
+            out,
+            params=list(cold),
+            values=np.array([p.init for p in cold]),
+            problem=replace(setup.problem, params=cold),
+        )
+    _, padded = pad_legs(index, t.targets, setup.n_legs)
+    problem = with_init(replace(setup.problem, params=params), values, batch, padded)
+    return replace(
+        out, batch=batch, problem=problem, runs=runs, segmentation_errors=t.segmentation_errors
     )
 
 
@@ -187,31 +273,45 @@ def _fit_holding_thresholds(setup: Setup, spec: CalibrationSpec) -> tuple[Calibr
             i = e.index
             if e.kind != "threshold" or i is None or not params[i].free:
                 raise
-            prior = float(setup.priors[i])  # the mount's default (a warm start's init is not)
-            reason = (
-                f"not determined: the fit ran it to its bound ({e}); kept at the mount's "
-                f"default {prior:.4g} m/s^2"
-            )
-            params = tuple(
-                replace(p, free=False, init=prior, reason=reason) if k == i else p
+            at = {i: str(e), **{j: m for j, m in e.more if params[j].free}}
+            reasons = {
+                j: f"not determined: the fit ran it to its bound ({m}); kept at the mount's "
+                f"default {float(setup.priors[j]):.4g} m/s^2"
+                for j, m in at.items()
+            }
+            params = tuple(  # the mount's default (a warm start's init is not)
+                replace(p, free=False, init=float(setup.priors[k]), reason=reasons[k])
+                if k in at
+                else p
                 for k, p in enumerate(params)
             )
             if not any(p.free for p in params):
                 raise FitError(
-                    f"no value is determined by the data: {params[i].name}: {reason};"
-                    " no calibration written: fit on more trials or strides, or add an "
+                    "no value is determined by the data: "
+                    + "; ".join(f"{params[j].name}: {reasons[j]}" for j in at)
+                    + "; no calibration written: fit on more trials or strides, or add an "
                     "objective that determines them (--objective mocap, timestamps)"
                 ) from None
-            setup = _with_params(setup, params)
+            setup = _with_params(setup, params, spec)
+            names = [params[j].name for j in at]
+            prior = float(setup.priors[i])
             setup = replace(
                 setup,
                 notes=(
                     *setup.notes,
-                    f"{params[i].name} ran to its bound in both annealings: kept at the "
-                    f"mount's default ({prior:.4g} m/s^2), the rest fitted again",
+                    *(
+                        f"{params[j].name} ran to its bound in both annealings: kept at the "
+                        f"mount's default ({float(setup.priors[j]):.4g} m/s^2), the rest "
+                        "fitted again"
+                        for j in at
+                    ),
                 ),
             )
-            held.append(params[i].name)
+            held += names
+            _say(
+                f"ran to a bound: {', '.join(names)}; kept at the mount's default "
+                f"({prior:.4g} m/s^2), refitting the rest"
+            )
 
 
 def _with_timestamps_prior(spec: CalibrationSpec, trials) -> tuple[CalibrationSpec, str]:
@@ -296,7 +396,7 @@ def _fit_annealed(setup: Setup, spec: CalibrationSpec) -> Calibrated:
         soft = ", ".join(f"{t:g}" for t in DEFAULT_TEMPERATURES)
         hard = ", ".join(f"{t:g}" for t in FALLBACK_TEMPERATURES)
         note = (
-            f"annealed over {soft} m/s^2 the fit ended at a bound ({first}); refitted over"
+            f"{_FALLBACK_NOTE} {soft} m/s^2 the fit ended at a bound ({first}); refitted over"
             f" {hard} m/s^2, which ended within the bounds"
         )
         return replace(cal, notes=(*cal.notes, note))
@@ -314,8 +414,14 @@ def _fit_rounds(su: Setup, spec: CalibrationSpec, temps) -> Calibrated:
     cost_prev = _cost(problem, temps[-1])
     seg_prev = su.segmentation_errors
     for rounds in range(1, spec.max_rounds + 1):
+        # the starts compete, and the annealing runs, in the first round only: a later
+        # round starts at the accepted values on a structure rebuilt there
+        later = rounds > 1
         fitted = solve(
-            problem, temperatures=temps, **({"threshold_starts": (1.0,)} if spec.warm_start else {})
+            problem,
+            temperatures=temps[-1:] if later else temps,
+            progress=_PROGRESS.get(),
+            **({"threshold_starts": (1.0,)} if spec.warm_start or later else {}),
         )
         # The structure (contacts, first rest) was fixed at the start values; rebuild it at
         # the fit and accept the step only if the cost on the rebuilt structure is lower,
@@ -355,6 +461,7 @@ def _fit_rounds(su: Setup, spec: CalibrationSpec, temps) -> Calibrated:
                 seg_prev = t_new.segmentation_errors
                 break
         if accepted is None:
+            _say(f"round {rounds}: no step lowered the cost on the rebuilt structure")
             notes.append(
                 f"round {rounds}: no step lowered the cost on the rebuilt structure;"
                 " kept the previous values"
@@ -363,6 +470,10 @@ def _fit_rounds(su: Setup, spec: CalibrationSpec, temps) -> Calibrated:
                 result = replace(fitted, values=start, edges=())
             break
         values, batch, problem, cost_prev, how, runs = accepted
+        _say(
+            f"round {rounds}: cost {cost_prev:.4g} on the structure rebuilt at the result"
+            + ("" if how == "full" else f" ({how})")
+        )
         # the edges are the solve's, at its result: at other values they mean nothing
         result = fitted if how == "full" else replace(fitted, values=values, edges=())
         if how == "thresholds kept":
@@ -450,15 +561,29 @@ def _between(problem: FitProblem, start: np.ndarray, end: np.ndarray, frac: floa
 
 
 def _check_bounds(result: FitResult, params) -> None:
+    """Raise :class:`_AtBound` for a free value within 1 % of its range's edge: a rate,
+    scale or radius first (an error), else the first threshold, with every other
+    threshold at a bound in ``more`` (held together: one refit, not one per threshold)."""
+    at = []
     for i, (p, v) in enumerate(zip(params, result.values, strict=True)):
         if not p.free:
             continue
         lo, hi = p.bounds
         if min(v - lo, hi - v) < 0.01 * (hi - lo):
-            raise _AtBound(
-                f"{p.kind} of {p.owner} ({p.side}) ran to its bound ({v:.6g}, range {lo:.6g} to "
-                f"{hi:.6g}): the data cannot support a physical value; check the recordings "
-                "and the objectives",
-                index=i,
-                kind=p.kind,
+            at.append(
+                (
+                    i,
+                    p.kind,
+                    f"{p.kind} of {p.owner} ({p.side}) ran to its bound ({v:.6g}, range "
+                    f"{lo:.6g} to {hi:.6g}): the data cannot support a physical value; check "
+                    "the recordings and the objectives",
+                )
             )
+    if not at:
+        return
+    physical = [a for a in at if a[1] != "threshold"]
+    if physical:
+        i, kind, msg = physical[0]
+        raise _AtBound(msg, index=i, kind=kind)
+    (i, kind, msg), *rest = at
+    raise _AtBound(msg, index=i, kind=kind, more=tuple((j, m) for j, _, m in rest))

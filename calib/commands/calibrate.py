@@ -112,6 +112,7 @@ def load_study(args):
 
 def run(args) -> int:
     import sys
+    import time
 
     from calib._jax import enable_x64
 
@@ -143,7 +144,14 @@ def run(args) -> int:
     )
     if args.folds is not None and args.folds < 2:
         raise InputError(f"--folds {args.folds}: give 2 or more (or --no-holdout)")
-    cal = calibrate(study, spec)
+    t_fit = time.perf_counter()
+    cal = calibrate(
+        study,
+        spec,
+        progress=lambda line: print(
+            f"  [{time.perf_counter() - t_fit:.0f} s] {line}", file=sys.stderr, flush=True
+        ),
+    )
     data = {
         "study": str(args.study),
         "trials": [f"{t.subject}/{t.trial}" for t in study.trials],

@@ -213,7 +213,13 @@ def run(args) -> int:
         t_fit = time.perf_counter()
         try:
             with _Heartbeat("fitting (the twin compiles first)"):
-                cal = calibrate(fit, CalibrationSpec({objective: 1.0}, base=base))
+                cal = calibrate(
+                    fit,
+                    CalibrationSpec({objective: 1.0}, base=base),
+                    progress=lambda line, t=t_fit: print(
+                        f"   [{time.perf_counter() - t:.0f} s] {line}", flush=True
+                    ),
+                )
         except FitError as exc:
             # an honest outcome, not a failure of the demo: say why no file is written
             print(f"   no {objective} calibration from these trials: {exc}")

@@ -1,0 +1,36 @@
+"""``calibrate``: the cold wall time of ``gaitcal calibrate`` on the demo's pair (issue
+18's goal: at most 60 s on two cores): the ``paper`` preset as ``gaitcal demo`` simulates
+it (seed 0, shank, four trials per wearer), fitted on its fitting trials T01 and T02 (two
+wearers, two legs, one bracelet pair) against the mocap, each run a fresh process (the
+twin and the solver compile in it), without and with the held-out check."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+
+def run():
+    from pipeline.sim import simulate_study, write_sim_study
+
+    exe = Path(sys.executable).with_name("gaitcal")
+    with tempfile.TemporaryDirectory() as tmp:
+        sim = simulate_study("paper", seed=0, mount="shank", n_trials=4)
+        manifest = write_sim_study(sim, Path(tmp) / "study")
+        for label, extra in (("without the held-out check", ["--no-holdout"]), ("with it", [])):
+            out = Path(tmp) / "cal.json"
+            argv = [str(exe), "calibrate", str(manifest), "--trials", "T01,T02"]
+            argv += ["--objective", "mocap", "--out", str(out), "--force", *extra]
+            t0 = time.perf_counter()
+            res = subprocess.run(argv, capture_output=True, text=True)
+            wall = time.perf_counter() - t0
+            last = (res.stderr.strip().splitlines() or [""])[-1] if res.returncode else ""
+            print(
+                f"[calibrate] gaitcal calibrate of the demo pair (paper seed 0, shank, T01 and "
+                f"T02 of 2 wearers, mocap), cold, {label}: {wall:.0f} s, exit {res.returncode}"
+                + (f" ({last})" if last else "")
+                + " (goal: 60 s on two cores)"
+            )
