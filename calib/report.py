@@ -65,14 +65,18 @@ def print_fit(cal: Calibrated) -> None:
     )
 
 
-def agreement_before_after(study, calibration, length: str = "horizontal", base=None) -> tuple:
+def agreement_before_after(
+    study, calibration, length: str = "horizontal", base=None, include_turns: bool = False
+) -> tuple:
     """Table 1 before and after, printed; returns both tables. ``base``: the settings
     the fit ran with (:attr:`calib.calibrate.CalibrationSpec.base`; default each leg's
-    mount defaults), so that "before" differs from "after" by the fitted values only."""
+    mount defaults), so that "before" differs from "after" by the fitted values only;
+    ``include_turns``: count strides flagged ``turn`` (as the fit did)."""
     from pipeline.agreement.evaluate import evaluate_study
 
-    before = evaluate_study(study, base=base, length=length).agreement
-    after = evaluate_study(study, calibration=calibration, base=base, length=length).agreement
+    kw = {"base": base, "length": length, "include_turns": include_turns}
+    before = evaluate_study(study, **kw).agreement
+    after = evaluate_study(study, calibration=calibration, **kw).agreement
     cols = ["side", "group", "n", "eps_mean_mm", "eps_mean_pct", "eps_sd_mm", "eps_sd_pct"]
     both = before[cols].merge(after[cols], on=["side", "group"], suffixes=("_before", "_after"))
     with pd.option_context("display.width", 160):

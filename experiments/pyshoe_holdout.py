@@ -12,7 +12,14 @@ defaults and with the calibration, and whether the issue's goal is met (held-out
 <= 0.5 %, SD <= 2.5 %, better than the defaults)::
 
     python experiments/pyshoe_holdout.py [--data ../shared/data] [--out pyshoe-holdout/]
-        [--holdout]
+        [--holdout] [--walks K] [--exclude-turns]
+
+The room is small: most strides turn by more than 30 degrees and are flagged ``turn``
+(two to seven of a half's strides are not). The Vicon reads a turning stride's length
+between its two footprints as any other, so by default both the fit and the evaluations
+count them (``calibrate --include-turns``, ``evaluate --include-turns``);
+``--exclude-turns`` leaves them out of both, as the commands' defaults do. ``--walks K``
+takes the first ``K`` walks of each half only (a quick run).
 
 Each calibration runs with ``--no-holdout`` (this script is the held-out check; ``--holdout``
 runs the built-in one as well). A fit that fails prints the command's own message.
@@ -30,6 +37,10 @@ import numpy as np
 import pandas as pd
 
 ROOT = Path(__file__).resolve().parents[1]
+
+#: Issue 18's goal on a held-out half: |mean eps| and SD of eps, % of the Vicon stride.
+GOAL_MEAN_PCT = 0.5
+GOAL_SD_PCT = 2.5
 
 
 def _gaitcal(args: list[str]) -> subprocess.CompletedProcess:
@@ -77,6 +88,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=Path("pyshoe-holdout"))
     ap.add_argument("--match-rows", type=int, default=5)
     ap.add_argument("--holdout", action="store_true", help="run calibrate's own check too")
+    ap.add_argument("--walks", type=int, help="the first K walks of each half only")
+    ap.add_argument(
+        "--exclude-turns",
+        action="store_true",
+        help="leave strides flagged turn out of the fit and the evaluations",
+    )
     args = ap.parse_args(argv)
     folder = args.data / "pyshoe-vicon"
     if not (folder / "manifest.csv").is_file():
@@ -86,12 +103,18 @@ def main(argv: list[str] | None = None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     n = len(manifest)
     halves = {"A": manifest.iloc[: n // 2], "B": manifest.iloc[n // 2 :]}
+    if args.walks is not None:
+        if args.walks < 1:
+            print(f"--walks {args.walks}: give 1 or more", file=sys.stderr)
+            return 2
+        halves = {h: r.iloc[: args.walks] for h, r in halves.items()}
+    turns = [] if args.exclude_turns else ["--include-turns"]
     paths = {h: _half_manifest(r, folder, args.out / f"half_{h}.csv") for h, r in halves.items()}
     results = []
     for fit, test in (("A", "B"), ("B", "A")):
         cal = args.out / f"cal_{fit}.json"
         t0 = time.perf_counter()
-        argv_cal = ["calibrate", str(paths[fit]), "--objective", "mocap", "--out", str(cal)]
+        argv_cal = ["calibrate", str(paths[fit]), "--objective", "mocap", "--out", str(cal), *turns]
         res = _gaitcal([*argv_cal, "--force"] + ([] if args.holdout else ["--no-holdout"]))
         wall = time.perf_counter() - t0
         (args.out / f"calibrate_{fit}.log").write_text(res.stdout + res.stderr)
@@ -107,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
         evs = {}
         for name, extra in (("defaults", []), ("calibrated", ["--calibration", str(cal)])):
             d = args.out / f"eval_{test}_{name}_{fit}"
-            r = _gaitcal(["evaluate", str(paths[test]), "--out", str(d), "--force", *extra])
+            r = _gaitcal(["evaluate", str(paths[test]), "--out", str(d), "--force", *turns, *extra])
             if r.returncode != 0:
                 print(r.stderr[-2000:])
                 return 1
@@ -121,7 +144,7 @@ def main(argv: list[str] | None = None) -> int:
         results.append(row)
     for h, path in paths.items():  # what the defaults leave to compare with
         d = args.out / f"eval_{h}_defaults"
-        r = _gaitcal(["evaluate", str(path), "--out", str(d), "--force"])
+        r = _gaitcal(["evaluate", str(path), "--out", str(d), "--force", *turns])
         if r.returncode == 0:
             st = pd.read_csv(d / "strides.csv")
             no_events = len(
@@ -136,26 +159,43 @@ def main(argv: list[str] | None = None) -> int:
                 f" in the agreement; {no_events} of {len(halves[h])} walks without mocap gait"
                 " events"
             )
+    for r in results:
+        if r["status"] == "ok":
+            r["goal_met"] = goal_met(r)
     table = pd.DataFrame(results)
     table.to_csv(args.out / "pyshoe_holdout.csv", index=False)
-    print("\nheld-out half: eps = IMU - Vicon, % of the Vicon stride, on the same strides")
+    what = "counting strides flagged turn" if turns else "strides flagged turn left out"
+    print(
+        f"\nheld-out half: eps = IMU - Vicon, % of the Vicon stride, on the same strides ({what})"
+    )
     for r in results:
         if r["status"] != "ok":
             print(f"  fit {r['fit']} -> test {r['test']}: no calibration: {r['status']}")
             continue
-        met = (
-            abs(r["mean_pct_calibrated"]) <= 0.5
-            and r["sd_pct_calibrated"] <= 2.5
-            and abs(r["mean_pct_calibrated"]) <= abs(r["mean_pct_defaults"])
-            and r["sd_pct_calibrated"] <= r["sd_pct_defaults"]
-        )
         print(
             f"  fit {r['fit']} -> test {r['test']} ({r['n_strides']} strides): defaults "
             f"{r['mean_pct_defaults']:+.2f} +- {r['sd_pct_defaults']:.2f} %, calibrated "
             f"{r['mean_pct_calibrated']:+.2f} +- {r['sd_pct_calibrated']:.2f} %; goal "
-            f"(|mean| <= 0.5, SD <= 2.5, better than defaults) {'met' if met else 'not met'}"
+            f"{'met' if r['goal_met'] else 'not met'}"
         )
+    met = all(r["status"] == "ok" and r["goal_met"] for r in results)
+    print(
+        f"goal (held-out |mean| <= {GOAL_MEAN_PCT:g} %, SD <= {GOAL_SD_PCT:g} %, |mean| and SD"
+        f" no worse than the defaults', on both held-out halves): {'met' if met else 'NOT met'}"
+    )
     return 0
+
+
+def goal_met(row: dict) -> bool:
+    """Issue 18's goal on one held-out half (a row of ``pyshoe_holdout.csv``): |mean| <=
+    :data:`GOAL_MEAN_PCT`, SD <= :data:`GOAL_SD_PCT`, and neither worse than the
+    defaults' on the same strides."""
+    return bool(
+        abs(row["mean_pct_calibrated"]) <= GOAL_MEAN_PCT
+        and row["sd_pct_calibrated"] <= GOAL_SD_PCT
+        and abs(row["mean_pct_calibrated"]) <= abs(row["mean_pct_defaults"])
+        and row["sd_pct_calibrated"] <= row["sd_pct_defaults"]
+    )
 
 
 if __name__ == "__main__":

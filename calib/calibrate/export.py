@@ -109,29 +109,75 @@ def to_calibration(cal: Calibrated, data_description: dict) -> Calibration:
     return Calibration(devices, wearers, defaults, prov)
 
 
-def check_applies(trials, calibration: Calibration, base, out) -> None:
+def check_applies(
+    trials, calibration: Calibration, base, out, *, include_turns: bool = False
+) -> list[str]:
     """Refuse (:class:`~pipeline.errors.FitError`, nothing written to ``out``) a
     calibration that the runtime would apply with a rate far from a leg's nominal one
     (:func:`pipeline.study.check_calibrated_rate`), or under which a leg it was fitted
-    on has no stride whose length the runtime trusts (a single-trial fit once left a leg
-    whose six strides merged into one of 7 m)."""
+    on has no stride whose length the runtime trusts where it had some before (a
+    single-trial fit once left a leg whose six strides merged into one of 7 m).
+
+    Parameters
+    ----------
+    include_turns:
+        Strides flagged ``turn`` count as trusted (as the fit compared them,
+        :attr:`~calib.calibrate.CalibrationSpec.include_turns`).
+
+    Returns
+    -------
+    list of str
+        One note per leg that has no trusted stride under the calibration nor under
+        ``base`` without it (every stride of a loop in a small room turns): the
+        calibration did not cause it, so it is no reason to refuse the file.
+    """
     from pipeline.errors import CalibrationError, FitError, InputError
-    from pipeline.strides import length_trusted
     from pipeline.study import process_study
 
-    empty = []
+    def empty_legs(runs) -> list[tuple]:
+        return [
+            (run_.trial, side)
+            for run_ in runs
+            for side, leg in run_.legs.items()
+            if not _trusted(leg.result.strides.flags, include_turns).any()
+        ]
+
     try:
-        for run_ in process_study(trials, calibration=calibration, base=base):
-            for side, leg in run_.legs.items():
-                if not length_trusted(leg.result.strides.flags).any():
-                    empty.append(f"{run_.trial.subject}/{run_.trial.trial} {side}")
+        empty = empty_legs(process_study(trials, calibration=calibration, base=base))
     except CalibrationError as exc:
         raise FitError(f"'{out}': not written: {str(exc).split('; recalibrate')[0]}") from None
     except InputError as exc:  # a leg the runtime cannot process with the fitted values
         raise FitError(f"'{out}': not written: with the fitted values, {exc}") from None
-    if empty:
-        raise FitError(
-            f"'{out}': not written: with the fitted values, {', '.join(empty)} has no stride"
-            " whose length the runtime trusts; fit on more trials (or another objective), or"
-            " check that leg's recording"
+    if not empty:
+        return []
+    # the legs without a trusted stride under the calibration: had they any before it?
+    before = {
+        (t.subject, t.trial, side)
+        for t, side in empty_legs(
+            process_study(tuple({id(t): t for t, _ in empty}.values()), base=base)
         )
+    }
+    caused = [
+        f"{t.subject}/{t.trial} {side}"
+        for t, side in empty
+        if (t.subject, t.trial, side) not in before
+    ]
+    if caused:
+        raise FitError(
+            f"'{out}': not written: with the fitted values, {', '.join(caused)} has no stride"
+            " whose length the runtime trusts (it had some before); fit on more trials (or"
+            " another objective), or check that leg's recording"
+        )
+    turns = "" if include_turns else " (strides flagged turn left out; --include-turns counts them)"
+    return [
+        f"{t.subject}/{t.trial} {side}: no stride whose length the runtime trusts, with or"
+        f" without the calibration{turns}"
+        for t, side in empty
+    ]
+
+
+def _trusted(flags, include_turns: bool):
+    from pipeline.agreement.match import trusted_with_turns
+    from pipeline.strides import length_trusted
+
+    return trusted_with_turns(flags) if include_turns else length_trusted(flags)

@@ -309,7 +309,10 @@ def holdout_check(
     names = [f"{t.subject}/{t.trial}" for t in trials]
     held_trials = [trials[i] for f in fold_ix for i in f]
     before_ev = evaluate_study(
-        Study(tuple(held_trials), study.manifest), base=cal.spec.base, length=cal.spec.length
+        Study(tuple(held_trials), study.manifest),
+        base=cal.spec.base,
+        length=cal.spec.length,
+        include_turns=cal.spec.include_turns,
     )
     after_parts: list[pd.DataFrame] = []
     checked: set[tuple[str, str]] = set()  # (subject, trial) whose fold was fitted
@@ -330,6 +333,7 @@ def holdout_check(
                 calibration=file_k,
                 base=cal.spec.base,
                 length=cal.spec.length,
+                include_turns=cal.spec.include_turns,
             )
         except GaitcalError as exc:
             line = f"fold {k + 1} (holding out {held_names}): not checked: {exc}"

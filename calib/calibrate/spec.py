@@ -83,6 +83,11 @@ class CalibrationSpec:
         is solved at the hardest temperature only, from these values only (no competing
         threshold starts, no annealing from soft); a value it does not determine is still
         kept at its prior.
+    include_turns:
+        The mocap objective compares strides flagged ``turn`` too, as ``gaitcal evaluate
+        --include-turns`` counts them (on loops in a small room most strides turn): the
+        fit, the check that the calibration leaves each leg a stride to compare and the
+        held-out check then use the strides that evaluation scores.
     """
 
     objectives: dict[str, float]
@@ -95,6 +100,7 @@ class CalibrationSpec:
     fit_pivot_radius: bool = True
     timestamps_prior: bool = True
     warm_start: tuple[tuple[str, float], ...] = ()
+    include_turns: bool = False
 
 
 @dataclass(frozen=True)

@@ -161,6 +161,8 @@ def mocap_targets(
             # offset (kept only when the correlation is clear, r >= 0.7)
             if link.offset_given and m.clock.fs_source == "xcorr" and m.sync is not None:
                 clock.setdefault(int(index[legruns[side][0]][1]), []).append(m.clock.fs_hz)
+        if spec.include_turns:
+            matches = {side: m.with_turns() for side, m in matches.items()}
         for side, m in matches.items():
             i = legruns[side][0]
             k = min(m.n, S)

@@ -44,6 +44,13 @@ def configure(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--length", choices=["horizontal", "3d"], default="horizontal")
     p.add_argument(
+        "--include-turns",
+        action="store_true",
+        help="the mocap objective compares strides flagged turn too, as evaluate"
+        " --include-turns counts them (loops in a small room turn at most strides); the"
+        " held-out check then scores them too",
+    )
+    p.add_argument(
         "--trials",
         metavar="T1,T2,...",
         help="fit on these trials only (comma-separated trial names)",
@@ -135,6 +142,7 @@ def run(args) -> int:
         anchor=args.anchor,
         length=args.length,
         base=_options.settings(args),
+        include_turns=args.include_turns,
     )
     spec = resolve_settings(spec, study.trials)  # each leg's mount; refused where they differ
     print(f"fitting {len(study.trials)} trials with {', '.join(objectives)} ...", file=sys.stderr)
@@ -152,9 +160,14 @@ def run(args) -> int:
     }
     calibration = to_calibration(cal, data)
     print_fit(cal)
-    check_applies(study.trials, calibration, cal.spec.base, out)
+    for note in check_applies(
+        study.trials, calibration, cal.spec.base, out, include_turns=args.include_turns
+    ):
+        print(f"note: {note}", file=sys.stderr)
     if "mocap" in objectives and any(t.mocap is not None for t in study.trials):
-        agreement_before_after(study, calibration, args.length, base=cal.spec.base)
+        agreement_before_after(
+            study, calibration, args.length, base=cal.spec.base, include_turns=args.include_turns
+        )
     check = _holdout(args, study, cal)
     calibration.provenance["holdout"] = check.to_json()
     if check.status == "failed":

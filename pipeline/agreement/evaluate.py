@@ -10,7 +10,7 @@ and Table 1 (:func:`pipeline.agreement.stats.agreement_table`). The files are
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
@@ -18,7 +18,6 @@ import pandas as pd
 from ..errors import InputError
 from ..mounts import MountSettings
 from ..params import LegParams
-from ..strides import length_trusted
 from ..study import TrialRun, process_trial
 from ..types import Study, Trial
 from .match import LegMatch, check_alignment, match_leg
@@ -62,10 +61,6 @@ class Evaluation:
     contacts: pd.DataFrame
     length: str
     notes: tuple[tuple[str, str, str, str], ...]
-
-
-def _without_turn(flags: str) -> str:
-    return ";".join(f for f in flags.split(";") if f != "turn")
 
 
 def evaluate_study(
@@ -164,7 +159,7 @@ def evaluate_study(
             )
             turn = np.array(["turn" in f.split(";") for f in m.flags], dtype=bool)
             if include_turns and turn.any():
-                m = replace(m, trusted=length_trusted([_without_turn(f) for f in m.flags]))
+                m = m.with_turns()
             elif m.n and (turn & m.captured).sum() > 0.5 * m.captured.sum():
                 notes.append(
                     (

@@ -53,7 +53,7 @@ Steps 3 and 4 on arrays alone, without the runtime's types: :func:`reference_str
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import NamedTuple
 
 import numpy as np
@@ -255,6 +255,13 @@ class LegMatch:
     def included(self) -> np.ndarray:
         """Counts in the agreement table: captured in full and its length trusted."""
         return self.captured & self.trusted
+
+    def with_turns(self) -> LegMatch:
+        """This match with the strides flagged ``turn`` trusted like any other (their
+        length is read from the mocap's footprints as on a straight walk; on loops in a
+        small room most strides turn): what ``--include-turns`` compares, in ``gaitcal
+        evaluate`` and in ``gaitcal calibrate`` alike."""
+        return replace(self, trusted=trusted_with_turns(self.flags))
 
     def lengths(self, length: str = "horizontal") -> tuple[np.ndarray, np.ndarray]:
         """``(imu_m, ref_m)`` on the chosen length (``"horizontal"`` or ``"3d"``)."""
@@ -530,6 +537,12 @@ def match_leg(
             stances=stances,
         ),
     )
+
+
+def trusted_with_turns(flags) -> np.ndarray:
+    """``(k,)`` bool: :func:`pipeline.strides.length_trusted` with the flag ``turn``
+    disregarded (``--include-turns``)."""
+    return length_trusted([";".join(x for x in f.split(";") if x != "turn") for f in flags])
 
 
 def check_alignment(trial: Trial, matches: dict[str, LegMatch]) -> None:
