@@ -167,6 +167,20 @@ def main(argv: list[str] | None = None) -> int:
             f" in the agreement; {no_events} of {len(halves[h])} walks without mocap gait"
             " events (durations: the rate rests on the time stamps)"
         )
+        inc = st[st["included"].astype(bool)]
+        walks = inc.groupby("trial", sort=False).agg(
+            n=("eps_pct", "size"), mean=("eps_pct", "mean"), speed=("speed_m_s", "median")
+        )
+        for trial, w in walks.iterrows():
+            print(
+                f"  {trial}: {int(w['n'])} strides, defaults mean {w['mean']:+.2f} %,"
+                f" median speed {w['speed']:.2f} m/s"
+            )
+        if len(walks) > 1:
+            print(
+                f"  walk means of half {h}: SD {walks['mean'].std(ddof=1):.2f} %, standard error"
+                f" of their mean {walks['mean'].std(ddof=1) / np.sqrt(len(walks)):.2f} %"
+            )
     for r in results:
         if r["status"] == "ok":
             r["goal_met"] = goal_met(r)
