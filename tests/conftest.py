@@ -40,6 +40,30 @@ def experiment(stem: str, module: str | None = None):
     return sys.modules[name]
 
 
+def device_calibration(
+    device: str, side: str, fs_hz: float, scale: float, *, defaults: dict | None = None
+):
+    """A calibration file's contents for one device (its rate and scale, with small
+    standard errors) and a minimal provenance, as a test's fixture."""
+    from pipeline.calibration import Calibration, FittedValue
+
+    return Calibration(
+        devices={
+            device: {
+                "side": side,
+                "fs_effective_hz": FittedValue(fs_hz, 0.01),
+                "scale": FittedValue(scale, 0.001),
+            }
+        },
+        defaults=defaults or {},
+        provenance={
+            "objectives": [{"name": "mocap", "weight": 1.0}],
+            "software": "test",
+            "created": "2026-12-18",
+        },
+    )
+
+
 def shared_file(relative: str) -> Path:
     """Path of a real recording, or skip the test with the reason."""
     path = SHARED_DATA / relative

@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import shared_file
+from conftest import device_calibration, shared_file
 
 from calib.cli import main
-from pipeline.calibration import Calibration, FittedValue, write_calibration
+from pipeline.calibration import FittedValue, write_calibration
 from pipeline.constants import GRAVITY_M_S2
 from pipeline.io import read_imu, write_canonical_imu
 from pipeline.params import LegParams
@@ -191,20 +191,12 @@ def test_saturated_strides_are_flagged():
 def test_calibration_for_other_devices(tmp_path, capsys):
     acc, gyr = _walk()
     path = _write(tmp_path, acc, gyr, device="")
-    cal = Calibration(
-        devices={
-            "BR07-L": {
-                "side": "left",
-                "fs_effective_hz": FittedValue(257.0, 0.01),
-                "scale": FittedValue(1.02, 0.001),
-            }
-        },
+    cal = device_calibration(
+        "BR07-L",
+        "left",
+        257.0,
+        1.02,
         defaults={"left": {"stationary_threshold_m_s2": FittedValue(0.6, None, "assumed")}},
-        provenance={
-            "objectives": [{"name": "mocap", "weight": 1.0}],
-            "software": "test",
-            "created": "2026-12-13",
-        },
     )
     cal_path = tmp_path / "cal.json"
     write_calibration(cal, cal_path)

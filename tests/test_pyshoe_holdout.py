@@ -12,8 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
-
-from tests.conftest import experiment, shared_file
+from conftest import device_calibration, experiment, shared_file
 
 
 def _walks(tmp_path, rows: slice):
@@ -57,26 +56,12 @@ def test_a_walk_without_untagged_strides_before_does_not_refuse_the_file(tmp_pat
     not a refusal; counting turns, the walk has strides and there is no note."""
     pytest.importorskip("jax")
     from calib.calibrate.export import check_applies
-    from pipeline.calibration import Calibration, FittedValue
     from pipeline.mounts import MountSettings
     from pipeline.strides import length_trusted
     from pipeline.study import process_study
 
     study = _walks(tmp_path, slice(1, 2))
-    cal = Calibration(
-        devices={
-            "microstrain-gx5": {
-                "side": "right",
-                "fs_effective_hz": FittedValue(200.0, 0.01),
-                "scale": FittedValue(1.02, 0.003),
-            }
-        },
-        provenance={
-            "objectives": [{"name": "mocap", "weight": 1.0}],
-            "software": "test",
-            "created": "2026-12-18",
-        },
-    )
+    cal = device_calibration("microstrain-gx5", "right", 200.0, 1.02)
     (run,) = process_study(study.trials, base=MountSettings())
     assert not length_trusted(run.legs["right"].result.strides.flags).any()  # the premise
     notes = check_applies(study.trials, cal, MountSettings(), tmp_path / "cal.json")
