@@ -182,6 +182,7 @@ def solve(
     temperatures: tuple[float, ...] = DEFAULT_TEMPERATURES,
     threshold_starts: tuple[float, ...] = (1.0, 0.6, 1.6),
     max_steps: int = 40,
+    max_continue: int = 4,
     residual: Residual = residual_fn,
     progress: Callable[[str], None] | None = None,
 ) -> FitResult:
@@ -198,6 +199,10 @@ def solve(
         Multiples of the thresholds' starts that compete at the first temperature.
     max_steps:
         The solver's step limit per start and temperature.
+    max_continue:
+        Further runs of ``max_steps`` at the hardest temperature, from where the last one
+        stopped, while the result has not converged (:func:`convergence`): a warm start
+        solved at the hardest temperature alone gets the step budget an annealing has.
     residual:
         ``residual(u, args) -> r``, ``args`` from :func:`residual_args`; every
         evaluation of the fit (solver, costs, Jacobian, edges) goes through it.
@@ -261,10 +266,26 @@ def solve(
     value, jacobian = compiled(residual)
     r = np.asarray(value(u, args))
     J = np.asarray(jacobian(u, args))[:, free]  # the fixed values' columns are zero
-    u = np.asarray(u)[free]
-    cost = float(0.5 * r @ r)
     gain = gauss_newton_gain(J, r)
     converged, msg = convergence(ok_all, gain)
+    for _ in range(max_continue):  # the hardest temperature goes on while a step gains
+        if converged:
+            break
+        t_start = time.perf_counter()
+        sol, ok, name = _least_squares(u, args, max_steps, residual)
+        u = sol.value
+        steps += int(sol.stats["num_steps"])
+        r = np.asarray(value(u, args))
+        J = np.asarray(jacobian(u, args))[:, free]
+        gain = gauss_newton_gain(J, r)
+        converged, msg = convergence(ok, gain)  # the verdict of the run that ends here
+        say(
+            f"continued at {temperatures[-1]:g} m/s^2: cost {float(0.5 * r @ r):.4g}, a "
+            f"Gauss-Newton step would gain {gain:.2g} ({int(sol.stats['num_steps'])} steps, "
+            f"{time.perf_counter() - t_start:.0f} s)"
+        )
+    u = np.asarray(u)[free]
+    cost = float(0.5 * r @ r)
     values, se, reasons = _uncertainty(problem, u, r, J)
     edges = one_sided_edges(
         problem,

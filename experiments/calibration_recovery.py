@@ -15,10 +15,12 @@ mocap objective only, one row per seed and leg group in ``--csv``::
 
     python experiments/calibration_recovery.py --seeds 101-120 [--jobs 2] [--csv FILE]
 
-Per seed: whether the fit wrote a calibration, each fitted rate against the truth, and on
-the test trials (never fitted) the mean and SD of eps (IMU - mocap, % of the mocap stride)
-per side and group before and after; then the issue's goals over all seeds (every fit
-writes, rates within 0.05 % of the truth, held-out |mean| <= 0.5 % and SD <= 1.0 %).
+Per seed: whether a calibration comes out (the fit converges and ``gaitcal calibrate``'s
+own held-out check on the fitting trials passes), each fitted rate against the truth, and
+on the test trials (never fitted) the mean and SD of eps (IMU - mocap, % of the mocap
+stride) per side and group, before, and after for the calibrations that come out; then
+the issue's goals over all seeds (every fit writes, rates within 0.05 % of the truth,
+held-out |mean| <= 0.5 % and SD <= 1.0 %).
 """
 
 from __future__ import annotations
@@ -36,6 +38,7 @@ def _one_seed(job) -> list[dict]:
 
     enable_x64()
     from calib.calibrate import CalibrationSpec, calibrate, to_calibration
+    from calib.calibrate.holdout import holdout_check
     from pipeline.agreement import evaluate_study
     from pipeline.errors import FitError
     from pipeline.mounts import MountSettings
@@ -50,7 +53,7 @@ def _one_seed(job) -> list[dict]:
     test = Study(tuple(t for t in sim.study.trials if t.trial in test_names))
     base = MountSettings(zupt=zupt)  # the mount's defaults, as gaitcal calibrate
     before = evaluate_study(test, base=base).agreement
-    row0 = {"seed": seed, "status": "ok", "rate_err_pct_max": np.nan, "held": ""}
+    row0 = {"seed": seed, "status": "ok", "rate_err_pct_max": np.nan, "held": "", "holdout": ""}
     try:
         cal = calibrate(fit, CalibrationSpec({"mocap": 1.0}, base=base))
     except FitError as exc:
@@ -64,6 +67,11 @@ def _one_seed(job) -> list[dict]:
         ]
         row0["rate_err_pct_max"] = max(errs) if errs else np.nan
         row0["held"] = " ".join(p.name for p in cal.result.problem.params if not p.free)
+        # what gaitcal calibrate would do with it: its held-out check on the fitting trials
+        check = holdout_check(fit, cal)
+        row0["holdout"] = check.status
+        if check.status == "failed":
+            row0["status"] = "refused by the held-out check"
         after = evaluate_study(test, calibration=to_calibration(cal, {}), base=base).agreement
     rows = []
     for _, b in before.iterrows():
@@ -95,30 +103,39 @@ def _many_seeds(args, zupt: str) -> None:
         for seed_rows in pool.map(_one_seed, jobs):
             r = seed_rows[0]
             print(
-                f"seed {r['seed']}: {r['status']}; rate error {r['rate_err_pct_max']:.3f} %;"
+                f"seed {r['seed']}: {r['status']} (held-out check: {r['holdout'] or '-'});"
+                f" rate error {r['rate_err_pct_max']:.3f} %;"
                 f" held: {r['held'] or 'none'} ({r['wall_s']:.0f} s)",
                 flush=True,
             )
             rows += seed_rows
+            if args.csv:  # as it goes: a long run leaves what it finished
+                pd.DataFrame(rows).to_csv(args.csv, index=False)
     df = pd.DataFrame(rows)
-    if args.csv:
-        df.to_csv(args.csv, index=False)
     groups = df[df["group"] != "all"]
     ok = df.groupby("seed")["status"].first() == "ok"
     print(
         f"\n{args.mount} mount, zupt {zupt}, {len(seeds)} seeds, fit on the first half of the "
         f"trials, judged on the rest ({time.perf_counter() - t0:.0f} s)"
     )
-    print(f"fits that wrote a calibration: {int(ok.sum())} of {len(seeds)}")
+    print(
+        f"fits that wrote a calibration: {int(ok.sum())} of {len(seeds)} (the rest: "
+        + "; ".join(
+            f"{st} x{n}"
+            for st, n in df.groupby("seed")["status"].first()[~ok].str[:60].value_counts().items()
+        )
+        + ")"
+    )
     rate = df.groupby("seed")["rate_err_pct_max"].first()
     print(
         f"largest rate error against the truth: {np.nanmax(rate):.3f} % "
         f"({int((rate <= 0.05).sum())} of {int(rate.notna().sum())} seeds within 0.05 %)"
     )
-    for when in ("before", "after"):
-        m, sd = groups[f"mean_pct_{when}"], groups[f"sd_pct_{when}"]
+    written = groups[groups["status"] == "ok"]
+    for when, g in (("before", groups), ("after", written)):
+        m, sd = g[f"mean_pct_{when}"], g[f"sd_pct_{when}"]
         print(
-            f"held-out, per side and group, {when}: |mean| median {np.nanmedian(m.abs()):.2f} %,"
+            f"test trials, per side and group, {when} ({g['seed'].nunique()} seeds): |mean| median {np.nanmedian(m.abs()):.2f} %,"
             f" largest {np.nanmax(m.abs()):.2f} % ({int((m.abs() <= 0.5).sum())} of "
             f"{int(m.notna().sum())} within 0.5 %); SD median {np.nanmedian(sd):.2f} %, largest"
             f" {np.nanmax(sd):.2f} % ({int((sd <= 1.0).sum())} of {int(sd.notna().sum())} within"

@@ -567,7 +567,9 @@ def test_a_fit_that_does_not_converge_writes_nothing(sim, mocap_fit, tmp_path, c
     from calib.fit import CONVERGED_GAIN, solve
     from pipeline.sim import write_sim_study
 
-    monkeypatch.setattr(R, "solve", lambda problem, **kw: solve(problem, max_steps=1, **kw))
+    monkeypatch.setattr(
+        R, "solve", lambda problem, **kw: solve(problem, max_steps=1, max_continue=0, **kw)
+    )
     with pytest.raises(FitError, match="did not converge: a Gauss-Newton step"):
         calibrate(sim[1], CalibrationSpec({"mocap": 1.0}, temperatures=(0.005,)))
     manifest = write_sim_study(sim[0], tmp_path / "study")
