@@ -988,17 +988,18 @@ def test_thresholds_at_a_bound_are_held_together_and_a_physical_value_first():
 
 
 @pytest.mark.slow
-def test_a_solve_that_has_not_converged_goes_on_at_the_hardest_temperature(sim, mocap_fit):
-    """From the start, one solver step per run at the hardest temperature: without
-    continuing it stops far from the minimum (not converged); continuing from where each
-    run stopped lowers the cost and the Gauss-Newton gain left, and says so per run."""
+def test_a_solve_that_has_not_converged_goes_on_at_the_hardest_temperature(sim):
+    """From the start, three solver steps per run at the hardest temperature (a fresh
+    run's first step only sets up its trust region, so one step per run never moves):
+    without continuing it stops far from the minimum (not converged); continuing from where
+    each run stopped lowers the cost and the Gauss-Newton gain left, and says so per run."""
     from calib.calibrate.params import resolve_settings
     from calib.calibrate.structure import initial_problem
     from calib.fit import solve
 
     spec = resolve_settings(CalibrationSpec({"mocap": 1.0}), sim[1].trials)
     problem = initial_problem(sim[1].trials, spec).problem
-    kw = {"temperatures": (0.005,), "threshold_starts": (1.0,), "max_steps": 1}
+    kw = {"temperatures": (0.005,), "threshold_starts": (1.0,), "max_steps": 3}
     few = solve(problem, max_continue=0, **kw)
     lines: list[str] = []
     more = solve(problem, max_continue=30, progress=lines.append, **kw)
