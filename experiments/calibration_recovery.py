@@ -53,7 +53,14 @@ def _one_seed(job) -> list[dict]:
     test = Study(tuple(t for t in sim.study.trials if t.trial in test_names))
     base = MountSettings(zupt=zupt)  # the mount's defaults, as gaitcal calibrate
     before = evaluate_study(test, base=base).agreement
-    row0 = {"seed": seed, "status": "ok", "rate_err_pct_max": np.nan, "held": "", "holdout": ""}
+    row0 = {
+        "seed": seed,
+        "status": "ok",
+        "rate_err_pct_max": np.nan,
+        "held": "",
+        "holdout": "",
+        "holdout_reason": "",
+    }
     try:
         cal = calibrate(fit, CalibrationSpec({"mocap": 1.0}, base=base))
     except FitError as exc:
@@ -70,6 +77,7 @@ def _one_seed(job) -> list[dict]:
         # what gaitcal calibrate would do with it: its held-out check on the fitting trials
         check = holdout_check(fit, cal)
         row0["holdout"] = check.status
+        row0["holdout_reason"] = check.reason
         if check.status == "failed":
             row0["status"] = "refused by the held-out check"
         after = evaluate_study(test, calibration=to_calibration(cal, {}), base=base).agreement
