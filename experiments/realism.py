@@ -19,7 +19,6 @@ Exit status 0 whatever passes (it is a report); the table says which statistics 
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import sys
 from dataclasses import replace
 from pathlib import Path
@@ -31,6 +30,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from experiments._sibling import sibling  # noqa: E402
 from pipeline.sim import simulate_study  # noqa: E402
 from pipeline.sim.realism import STATISTICS, RealRange, leg_statistics, real_ranges  # noqa: E402
 
@@ -38,20 +38,9 @@ from pipeline.sim.realism import STATISTICS, RealRange, leg_statistics, real_ran
 DEVICE_STATISTICS = ("defects_per_10k",)
 
 
-def _real_recordings_module():
-    name = "real_recordings_harness"
-    if name in sys.modules:
-        return sys.modules[name]
-    spec = importlib.util.spec_from_file_location(name, ROOT / "experiments" / "real_recordings.py")
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[name] = mod
-    spec.loader.exec_module(mod)
-    return mod
-
-
 def real_statistics(data: Path) -> tuple[pd.DataFrame, list[str]]:
     """One row per real leg recording: ``mount``, ``recording`` and the statistics."""
-    R = _real_recordings_module()
+    R = sibling("real_recordings", "real_recordings_harness")
     cases, missing = R.load_cases(data, neura="raw", log=lambda *a: None)
     rows = []
     for c in cases:

@@ -38,7 +38,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import importlib.util
 import io
 import os
 import sys
@@ -51,6 +50,8 @@ import pandas as pd
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
+
+from experiments._sibling import sibling  # noqa: E402
 
 DEFAULT_DATA = Path(os.environ.get("GAITCAL_SHARED_DATA", ROOT.parent / "shared" / "data"))
 
@@ -80,16 +81,6 @@ SEED_SD_RANGE_PCT = (1.3, 2.7)
 REAL_HEIGHTS_M = {"low (LowLeg)": 0.10, "mid (LowLeg2)": 0.28}
 
 
-def _load(name: str):
-    if name in sys.modules:
-        return sys.modules[name]
-    spec = importlib.util.spec_from_file_location(name, Path(__file__).with_name(f"{name}.py"))
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[name] = mod
-    spec.loader.exec_module(mod)
-    return mod
-
-
 def settings(name: str, zupt: str | None = None):
     """The runtime settings by name: ``seed`` (the seed's algorithm as written,
     :data:`seed_on_real_shank.SEED_AS_WRITTEN`), ``defaults-seed`` (gaitcal's
@@ -97,7 +88,7 @@ def settings(name: str, zupt: str | None = None):
     ``zupt`` overrides the stance update."""
     from pipeline.mounts import mount_params
 
-    seed = _load("seed_on_real_shank")
+    seed = sibling("seed_on_real_shank")
     p = {
         "seed": seed.SEED_AS_WRITTEN,
         "defaults-seed": seed.SEED_GAITCAL,
@@ -226,7 +217,7 @@ def print_devices(truth) -> None:
 
 def real_shank(data: Path, log=print) -> pd.DataFrame | None:
     """The real shank measurement (seed_on_real_shank's main table), or ``None``."""
-    seed = _load("seed_on_real_shank")
+    seed = sibling("seed_on_real_shank")
     if not (data / seed.NEURA / "rawimu" / "serials.csv").exists():
         log(f"(the real shank measurement needs {data / seed.NEURA}: not found)")
         return None

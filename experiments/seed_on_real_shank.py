@@ -44,7 +44,6 @@ Exits 0 with a message when the data folder is absent.
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import itertools
 import os
 import sys
@@ -58,6 +57,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from experiments._sibling import sibling  # noqa: E402
 from pipeline.constants import STANDARD_GRAVITY_M_S2  # noqa: E402
 from pipeline.integration import integrate  # noqa: E402
 from pipeline.io import read_imu  # noqa: E402
@@ -66,19 +66,7 @@ from pipeline.params import LegParams  # noqa: E402
 from pipeline.study import process_trial  # noqa: E402
 from pipeline.types import LegRecording, Trial  # noqa: E402
 
-
-def _real_recordings():
-    name = "real_recordings"
-    if name in sys.modules:
-        return sys.modules[name]
-    spec = importlib.util.spec_from_file_location(name, Path(__file__).with_name(f"{name}.py"))
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[name] = mod
-    spec.loader.exec_module(mod)
-    return mod
-
-
-RR = _real_recordings()
+RR = sibling("real_recordings")
 
 DEFAULT_DATA = Path(os.environ.get("GAITCAL_SHARED_DATA", ROOT.parent / "shared" / "data"))
 NEURA = "neura-sparse-sample"

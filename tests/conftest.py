@@ -31,13 +31,9 @@ def pytest_configure(config) -> None:
 def experiment(stem: str, module: str | None = None):
     """``experiments/<stem>.py`` imported once as module ``module`` (default ``stem``):
     the experiments are scripts, not a package, and their tests share their code."""
-    name = module or stem
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, ROOT / "experiments" / f"{stem}.py")
-        mod = importlib.util.module_from_spec(spec)
-        sys.modules[name] = mod
-        spec.loader.exec_module(mod)
-    return sys.modules[name]
+    from experiments._sibling import sibling
+
+    return sibling(stem, module)
 
 
 def device_calibration(
