@@ -874,6 +874,34 @@ def test_a_calibration_worse_on_held_out_trials_is_refused(
     assert {g["verdict"] for g in hold["legs"]} == {"worse"}
 
 
+def test_a_fold_that_fails_to_fit_fails_the_check(
+    mocap_fit, h01_manifest, tmp_path, capsys, monkeypatch
+):
+    """The fit without one trial does not converge: the calibration could not be checked
+    on that trial where it could have been, so it is not written silently (exit 2, one
+    line naming the wearer, the leg and the fold's error, no file); with --force the file
+    records the fold that failed. (Once, such a check said "not checked" and the file was
+    written.)"""
+    import calib.calibrate.rounds as R
+    from pipeline.errors import FitError
+
+    def failing_fold(study, spec, **kw):
+        raise FitError("the fit did not converge: a Gauss-Newton step would still gain 2 %")
+
+    monkeypatch.setattr(R, "calibrate", failing_fold)
+    out = tmp_path / "cal.json"
+    assert _calibrate_cli(monkeypatch, mocap_fit, h01_manifest, out) == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "not written: the held-out check failed: H01 left: the fit without its trial" in err
+    assert "fold 1: the fit did not converge" in err and "--force" in err
+    assert not out.exists()
+    assert _calibrate_cli(monkeypatch, mocap_fit, h01_manifest, out, "--force") == 0
+    hold = json.loads(out.read_text())["provenance"]["holdout"]
+    assert hold["status"] == "failed"
+    assert {g["verdict"] for g in hold["legs"]} == {"fold failed"}
+    assert all("fold" in n and "did not converge" in n for n in hold["notes"])
+
+
 @pytest.mark.slow
 def test_a_one_trial_fit_says_it_could_not_be_checked(
     mocap_fit, h01_manifest, tmp_path, capsys, monkeypatch

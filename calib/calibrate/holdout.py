@@ -35,10 +35,18 @@ Two standard errors of the difference, taking before and after as independent sa
 calibration is refused only where the held-out strides show it worse beyond what their
 number can tell, and by more than the accuracy asked of a calibration (on the simulator's
 consistent strides 2 SE can be 0.1 %: a held-out mean of +0.11 % that became +0.22 % was
-refused before that floor). A leg with fewer than 2 included strides before is not judged. The check
-*fails* where any judged leg is worse; it is *passed* where at least one leg was judged
-and none is worse; else (one trial per wearer, no mocap, every fold's fit failed) it was
-*not checked*, with the reason.
+refused before that floor). A leg with fewer than 2 included strides before is not judged.
+
+A fold whose fit fails (it does not converge, a value runs to its bound, too few strides)
+leaves the legs it held out unjudged by it: the calibration could not be reproduced
+without those trials, so nothing vouches for it there. Such a leg is *unreproduced*
+(verdict ``"fold failed"``, with the fold's error), and the check fails as for a worse
+leg: a calibration that the data could not check where it could have been checked is not
+written silently (``--force`` writes it, and the file records the folds that failed).
+
+The check *fails* where any leg is worse or unreproduced; it is *passed* where at least
+one leg was judged and none is worse or unreproduced; else (one trial per wearer, no
+mocap, too few strides) it was *not checked*, with the reason.
 """
 
 from __future__ import annotations
@@ -98,7 +106,7 @@ class LegCheck:
     sd_pct_after: float
     rms_pct_after: float
     verdict: str
-    """``"ok"``, ``"worse"`` or ``"not judged"``."""
+    """``"ok"``, ``"worse"``, ``"fold failed"`` or ``"not judged"``."""
     why: str
     """What made it worse, or why it was not judged; empty where ok."""
 
@@ -316,6 +324,7 @@ def holdout_check(
     )
     after_parts: list[pd.DataFrame] = []
     checked: set[tuple[str, str]] = set()  # (subject, trial) whose fold was fitted
+    failed: dict[tuple[str, str], str] = {}  # (subject, trial) -> its fold's error
     notes: list[str] = []
     for k, held in enumerate(fold_ix):
         fit_trials = tuple(t for i, t in enumerate(trials) if i not in held)
@@ -339,6 +348,7 @@ def holdout_check(
             line = f"fold {k + 1} (holding out {held_names}): not checked: {exc}"
             notes.append(line)
             say(f"  {line}")
+            failed |= {(trials[i].subject, trials[i].trial): f"fold {k + 1}: {exc}" for i in held}
             continue
         after_parts.append(ev.strides)
         checked |= {(trials[i].subject, trials[i].trial) for i in held}
@@ -364,17 +374,32 @@ def holdout_check(
             if t.subject == key[0] and (t.subject, t.trial) in checked
         )
         b, a = stride_stats(*before.get(key, empty)), stride_stats(*after.get(key, empty))
-        if not seen:
-            verdict, why = "not judged", "the folds that held its trials out failed to fit"
+        lost = [
+            failed[(t.subject, t.trial)]
+            for t in held_trials
+            if t.subject == key[0]
+            and (t.subject, t.trial) in failed
+            and any(leg.side == key[1] for leg in t.legs)
+        ]
+        if lost:
+            verdict = "fold failed"
+            why = "the fit without its trial(s) failed, so it could not be checked there: " + (
+                "; ".join(dict.fromkeys(lost))
+            )
         else:
             verdict, why = judge(b, a)
         legs.append(LegCheck(key[0], key[1], seen, *b, *a, verdict, why))
-    worse = [g for g in legs if g.verdict == "worse"]
+    worse = [g for g in legs if g.verdict in ("worse", "fold failed")]
     judged = [g for g in legs if g.verdict == "ok"]
     folds_t = tuple(tuple(names[i] for i in f) for f in fold_ix)
     wall = time.perf_counter() - t0
     if worse:
-        reason = "; ".join(f"{g.describe()}: {g.why}" for g in worse)
+        reason = "; ".join(
+            f"{g.subject} {g.side}: {g.why}"
+            if g.verdict == "fold failed"
+            else f"{g.describe()}: {g.why}"
+            for g in worse
+        )
         return HoldoutCheck("failed", reason, folds_t, tuple(legs), tuple(notes), wall)
     if not judged:
         reason = "no wearer leg could be judged on held-out trials: " + "; ".join(
