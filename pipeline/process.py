@@ -318,7 +318,13 @@ def estimate_pivot_vector(
     quadratic), ``r`` is the least-squares solution over the stance samples turning
     faster than :data:`PIVOT_MIN_RATE_RAD_S` (minimum norm along the directions the
     turning does not excite, :data:`PIVOT_RCOND`), trimmed (refitted on the best-explained
-    80 %, three times; four 3x3 normal-equation solves per bout). Returns
+    80 %, three times; four 3x3 normal-equation solves per bout). Where a solution is
+    longer than :data:`PIVOT_RADIUS_RANGE_M` allows, its least-excited direction is left
+    at 0 too (the next-smaller minimum-norm solution): on the simulated paretic shank
+    (paper preset, seed 107, S01 right) that direction's singular value is 0.09-0.11 of
+    the largest from trial to trial, and where it passed the 0.1 cut it carried the
+    vector to 0.6-0.7 m, so the estimate was thrown away for the fixed 0.28 m and the
+    trial read +5 % instead of -1 %. Returns
     ``(r, samples used)``; ``r`` is ``None`` where fewer than :data:`PIVOT_MIN_SAMPLES` samples qualify.
     """
     from scipy.ndimage import convolve1d
@@ -345,11 +351,18 @@ def estimate_pivot_vector(
     ata = np.einsum("nji,njk->nik", a, a)
     atb = np.einsum("nji,nj->ni", a, lin)
     keep = np.ones(rows.size)
+    hi = PIVOT_RADIUS_RANGE_M[1]
     for _ in range(PIVOT_TRIM_PASSES + 1):
-        lam, vec = np.linalg.eigh(np.tensordot(keep, ata, 1))
+        lam, vec = np.linalg.eigh(np.tensordot(keep, ata, 1))  # ascending
         proj = vec.T @ np.tensordot(keep, atb, 1)
         ok = lam > (PIVOT_RCOND**2) * lam[-1]
         r = vec[:, ok] @ (proj[ok] / lam[ok])
+        # a radius no shank has: the least-excited direction kept is the likeliest
+        # culprit (it amplifies the model's errors most), so it is left at 0 and the
+        # rest solved again, down to the best-excited direction
+        while np.linalg.norm(r) > hi and ok.sum() > 1:
+            ok[np.flatnonzero(ok)[0]] = False
+            r = vec[:, ok] @ (proj[ok] / lam[ok])
         res = np.sum((a @ r - lin) ** 2, axis=1)
         keep = (res <= quantile_linear(res, PIVOT_TRIM_KEEP)).astype(np.float64)
     return r, int(rows.size)

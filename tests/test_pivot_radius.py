@@ -13,16 +13,17 @@ from pipeline.process import estimate_pivot_vector, quantile_linear
 from pipeline.quaternion import rotate
 
 
-def _pivoting_body(r_body, fs=100.0, amp=0.4, f=1.0, periods=3):
+def _pivoting_body(r_body, fs=100.0, amp=0.4, f=1.0, periods=3, amp_y=None):
     """A rigid body turning about a fixed point (the origin), first about its x axis,
-    then about its y axis (``theta = amp (1 - cos 2 pi f t)``: at rest at the switch),
-    with the sensor at ``r_body``. Returns ``q, a_earth (gravity removed), gyr``."""
+    then about its y axis (``theta = amp (1 - cos 2 pi f t)``, ``amp_y`` about y if
+    given: at rest at the switch), with the sensor at ``r_body``. Returns ``q, a_earth
+    (gravity removed), gyr``."""
     t = np.arange(int(periods * fs / f)) / fs
-    th = amp * (1 - np.cos(2 * np.pi * f * t))
-    dth = amp * 2 * np.pi * f * np.sin(2 * np.pi * f * t)
-    ddth = amp * (2 * np.pi * f) ** 2 * np.cos(2 * np.pi * f * t)
     qs, ws, als = [], [], []
-    for axis in (np.array([1.0, 0, 0]), np.array([0, 1.0, 0])):
+    for axis, a in ((np.array([1.0, 0, 0]), amp), (np.array([0, 1.0, 0]), amp_y or amp)):
+        th = a * (1 - np.cos(2 * np.pi * f * t))
+        dth = a * 2 * np.pi * f * np.sin(2 * np.pi * f * t)
+        ddth = a * (2 * np.pi * f) ** 2 * np.cos(2 * np.pi * f * t)
         qs.append(np.column_stack([np.cos(th / 2), np.outer(np.sin(th / 2), axis)]))
         ws.append(np.outer(dth, axis))
         als.append(np.outer(ddth, axis))
@@ -40,6 +41,28 @@ def test_estimate_recovers_a_known_pivot_vector(r):
     assert used > 100
     # within 1 % of |r| (the Savitzky-Golay derivative's bias at 1 Hz, 0.4 rad)
     assert np.linalg.norm(est - r) < 0.01 * np.linalg.norm(r)
+
+
+def test_a_radius_no_shank_has_loses_its_least_excited_direction_not_the_estimate():
+    """Turning mostly about x (about y at a quarter of the amplitude), the x component of ``r``
+    is the least excited; with 0.6 m there the full solution (0.63 m) is longer than
+    any shank (PIVOT_RADIUS_RANGE_M): the estimate drops that direction and keeps the
+    well-excited ones (the simulated paretic shank once lost its whole estimate this way
+    and read +5 % on a trial)."""
+    from pipeline.process import PIVOT_RADIUS_RANGE_M
+
+    r = np.array([0.6, 0.0, 0.2])
+    q, a_e, gyr = _pivoting_body(r, amp_y=0.4 / 4)
+    stance = np.ones(q.shape[0], dtype=bool)
+    est, _ = estimate_pivot_vector(q, a_e, gyr, stance, 100.0)
+    lo, hi = PIVOT_RADIUS_RANGE_M
+    assert lo <= np.linalg.norm(est) <= hi
+    np.testing.assert_allclose(est, [0.0, 0.0, 0.2], atol=0.01)
+    # in range, the same turning recovers the whole vector, x included
+    r_in = np.array([0.3, 0.0, 0.2])
+    q, a_e, gyr = _pivoting_body(r_in, amp_y=0.4 / 4)
+    est, _ = estimate_pivot_vector(q, a_e, gyr, stance, 100.0)
+    assert np.linalg.norm(est - r_in) < 0.01 * np.linalg.norm(r_in)
 
 
 def test_specific_force_path_matches_earth_acceleration():
