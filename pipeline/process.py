@@ -126,6 +126,30 @@ def still_samples(
     )
 
 
+def stance_signals(
+    acc_m_s2: np.ndarray, gyr_rad_s: np.ndarray, fs_hz: float, p: LegParams, inserted=None
+):
+    """What stance is decided on, as :func:`process_leg` computes it over the whole
+    recording: ``(stance, filtered magnitude, filtered rate or None)``
+    (:func:`pipeline.stance.detect_stance` about the gyroscope bias of the still samples).
+    For :func:`pipeline.stance.swing_edges`."""
+    still = still_samples(acc_m_s2, gyr_rad_s, fs_hz, p)
+    if inserted is not None and inserted.any():
+        still = still & ~inserted
+    stance, info = detect_stance(
+        acc_m_s2,
+        fs_hz,
+        p.stationary_threshold_m_s2,
+        hp_cutoff_hz=p.hp_cutoff_hz,
+        lp_cutoff_hz=p.lp_cutoff_hz,
+        edge=p.filter_edge,
+        gyr_rad_s=gyr_rad_s,
+        gyr_threshold_rad_s=p.stationary_gyr_rad_s,
+        gyr_bias_rad_s=gyro_bias(gyr_rad_s, still),
+    )
+    return stance, info.magnitude_m_s2, info.rate_rad_s
+
+
 def walking_bouts(stance: np.ndarray, fs_hz: float, bout_rest_s: float) -> np.ndarray:
     """Cut at the middle of every interior rest of at least ``bout_rest_s``."""
     n = stance.shape[0]

@@ -71,6 +71,7 @@ __all__ = [
     "StanceInfo",
     "detect_still",
     "runs",
+    "swing_edges",
 ]
 
 
@@ -365,3 +366,57 @@ def runs(mask: np.ndarray) -> np.ndarray:
     m = np.concatenate([[False], np.asarray(mask, dtype=bool), [False]])
     d = np.flatnonzero(m[1:] != m[:-1])
     return d.reshape(-1, 2)
+
+
+#: A stance sample this far (s) or farther from the stance around a swing is in the
+#: swing (:func:`swing_edges`).
+SWING_EDGE_SEP_S = 0.05
+
+
+def swing_edges(
+    magnitude: np.ndarray,
+    rate: np.ndarray | None,
+    gyr_threshold_rad_s: float | None,
+    stance: np.ndarray,
+    starts: np.ndarray,
+    ends: np.ndarray,
+    fs_hz: float,
+) -> np.ndarray:
+    """Per stride, the stance threshold (m/s^2) at which an extra stance segment would
+    appear inside its swing: the lowest filtered magnitude (:func:`filtered_magnitude`)
+    over the swing (the longest run of ``~stance`` in ``[start, end)``) at a sample at
+    least :data:`SWING_EDGE_SEP_S` from its ends that a higher one separates from both
+    (so that stance there would be a segment of its own, not the stance around the swing
+    growing), where the rate gate lets stance be (``rate`` below
+    ``gyr_threshold_rad_s``: a gated sample separates too); ``inf`` where no threshold
+    would.
+
+    Above its edge a stride gets a zero-velocity update while the leg swings, and its
+    length drops off a cliff (paper preset seed 102, S01 right: at a threshold of 1.10
+    m/s^2 one stride of T03 got a 30 ms stance 0.12 s into its swing and read -12 %). A
+    threshold fitted close under the lowest edge of the fitting strides holds for them
+    and not for a recording that moves a little differently
+    (:func:`calib.calibrate.rounds.threshold_margin` keeps a margin from it).
+    """
+    m = np.asarray(magnitude, dtype=np.float64)
+    allowed = np.ones(m.shape[0], bool)
+    if rate is not None and gyr_threshold_rad_s is not None:
+        allowed = np.asarray(rate) < gyr_threshold_rad_s
+    v = np.where(allowed, m, np.inf)
+    sep = max(1, int(round(SWING_EDGE_SEP_S * fs_hz)))
+    out = np.full(len(starts), np.inf)
+    for k, (s, e) in enumerate(zip(np.asarray(starts), np.asarray(ends), strict=True)):
+        gaps = runs(~np.asarray(stance[s:e], dtype=bool))
+        if not gaps.size:
+            continue
+        g0, g1 = gaps[np.argmax(gaps[:, 1] - gaps[:, 0])]
+        w = v[s + g0 : s + g1]
+        if w.size <= 2 * sep:
+            continue
+        before = np.concatenate([[-np.inf], np.maximum.accumulate(w)[:-1]])
+        after = np.concatenate([np.maximum.accumulate(w[::-1])[::-1][1:], [-np.inf]])
+        alone = (w < before) & (w < after)
+        alone[:sep] = alone[-sep:] = False
+        if alone.any():
+            out[k] = float(w[alone].min())
+    return out

@@ -264,3 +264,49 @@ def test_strides_lengths_and_flags():
     # a stride across a stretch without stance has no length
     assert np.isnan(s.length_m[2]) and np.isnan(s.speed_m_s[2])
     assert not s.trusted[2] and s.trusted[0]
+
+
+def _stride_magnitude(fs=100):
+    """One stride of 1 s: stance (0.2 m/s^2) for 0.4 s, then a swing at 3 m/s^2 with a
+    dip to 1.2 in its middle and a ripple to 0.6 two samples after the stance (a bump of
+    0.9 between): the stance at 0.5 m/s^2 is the first 0.4 s."""
+    m = np.full(fs, 3.0)
+    m[: int(0.4 * fs)] = 0.2
+    m[40], m[41], m[42] = 1.0, 0.9, 0.6  # growth of the stance, a ripple within 50 ms
+    m[70] = 1.2  # mid-swing
+    return m
+
+
+def test_swing_edges_in_closed_form():
+    from pipeline.stance import swing_edges
+
+    m = _stride_magnitude()
+    stance = m < 0.5
+    s, e = np.array([0]), np.array([m.size])
+    # the mid-swing dip: the ripple 20 ms from the stance does not count (it would be
+    # the stance growing, not a segment of its own in the swing)
+    assert swing_edges(m, None, None, stance, s, e, 100.0) == pytest.approx([1.2])
+    # the rate gate holds the dip: no threshold puts stance there
+    rate = np.zeros(m.size)
+    rate[68:73] = 5.0
+    assert np.isinf(swing_edges(m, rate, 1.4, stance, s, e, 100.0)).all()
+    # a dip not separated from the stance by a higher sample is the stance growing
+    m2 = m.copy()
+    m2[40:70] = np.linspace(0.6, 1.2, 30)
+    m2[70] = 1.25
+    assert np.isinf(swing_edges(m2, None, None, m2 < 0.5, s, e, 100.0)).all()
+
+
+def test_the_safe_threshold_keeps_a_margin_from_the_swing_edges():
+    from calib.calibrate.rounds import safe_threshold
+
+    assert safe_threshold(np.array([np.inf, np.inf])) is None
+    # fewer than three edges: the lowest
+    assert safe_threshold(np.array([1.5, 1.2, np.inf]))[0] == 1.2
+    # log-normal edges (log SD 0.1 about log 1.5): the 1 % quantile, under the lowest
+    e = np.exp(np.log(1.5) + 0.1 * np.array([-1.0, -0.5, 0.0, 0.5, 1.0]))
+    q = np.exp(np.log(1.5) - 2.326 * np.std(np.log(e), ddof=1))
+    limit, how = safe_threshold(e)
+    assert limit == pytest.approx(q) and limit < e.min() and "1% quantile" in how
+    # edges all alike: the lowest
+    assert safe_threshold(np.full(4, 1.3))[0] == pytest.approx(1.3)

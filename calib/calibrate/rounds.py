@@ -150,14 +150,18 @@ def _calibrate(study, spec, *, n_buffer, n_contacts, n_legs) -> Calibrated:
     _say(f"fitting {len(free)} values on {len(setup.legs)} leg recordings: {', '.join(free)}")
     cal, setup, held = _fit_holding_thresholds(setup, spec)
     while True:  # each round holds one value or more: ends within the free values' number
-        effects = stride_effects(cal)
-        weak = _weak(cal, effects)
+        edges = threshold_margin(cal, spec, setup.priors)
+        at = {i: cap for i, (cap, _) in edges.items()}
+        weak = {i: why for i, (_, why) in edges.items()}
         if not weak:
-            break
-        weak = _first_to_hold(setup.problem.params, weak)
+            weak = _weak(cal, stride_effects(cal))
+            if not weak:
+                break
+            weak = _first_to_hold(setup.problem.params, weak)
+            at = {i: float(setup.priors[i]) for i in weak}
         fitted = cal.result.values
         params = tuple(
-            replace(p, free=False, init=float(setup.priors[i]), reason=weak[i])
+            replace(p, free=False, init=at[i], reason=weak[i])
             if i in weak
             else replace(p, init=float(fitted[i]))
             if p.free
@@ -173,8 +177,13 @@ def _calibrate(study, spec, *, n_buffer, n_contacts, n_legs) -> Calibrated:
             )
         held += [params[i].name for i in sorted(weak)]
         _say(
-            f"held at their priors (not determined): {', '.join(params[i].name for i in sorted(weak))};"
-            " fitting the rest again from their fit"
+            (
+                "held a margin under where stance would take in part of a swing: "
+                if edges
+                else "held at their priors (not determined): "
+            )
+            + f"{', '.join(params[i].name for i in sorted(weak))}; fitting the rest again from"
+            " their fit"
         )
         setup = _with_params(setup, params, spec)
         # the rest starts from its fit: solved at the hardest temperature, from there only
@@ -187,10 +196,107 @@ def _calibrate(study, spec, *, n_buffer, n_contacts, n_legs) -> Calibrated:
     notes = list(cal.notes)
     if held:
         notes.append(
-            f"kept at their priors, the rest fitted again: {', '.join(held)} (not determined,"
-            f" or one standard error moves strides by more than {STRIDE_SE_TOL_PCT:g} %)"
+            f"held, the rest fitted again: {', '.join(held)} (not determined, or one standard"
+            f" error moves strides by more than {STRIDE_SE_TOL_PCT:g} %: kept at their priors;"
+            " or a stance threshold fitted too close under where stance would take in part"
+            " of a swing: held a margin under it)"
         )
     return replace(cal, notes=tuple(notes), stride_se_pct=effects)
+
+
+#: The margin of a fitted stance threshold from the swing edges of its strides
+#: (:func:`pipeline.stance.swing_edges`): at most their ``EDGE_QUANTILE`` quantile under a
+#: log-normal fit (mean - 2.33 SD of the log edges), and under the lowest of them. A
+#: stride of a new recording that moves like the fitting strides then reaches its edge
+#: about once in a hundred.
+EDGE_QUANTILE = 0.01
+_EDGE_Z = 2.326  # the standard normal's 1 % quantile, below its mean
+
+
+def safe_threshold(edges: np.ndarray) -> tuple[float, str] | None:
+    """The highest stance threshold (m/s^2) that keeps the margin of
+    :data:`EDGE_QUANTILE` from the strides' swing ``edges`` (finite ones; log-normal, and
+    at most the lowest), and how it was found; None without an edge."""
+    e = np.asarray(edges, dtype=float)
+    e = e[np.isfinite(e) & (e > 0)]
+    if not e.size:
+        return None
+    low = float(e.min())
+    if e.size >= 3:
+        lg = np.log(e)
+        q = float(np.exp(lg.mean() - _EDGE_Z * lg.std(ddof=1)))
+        if q < low:
+            return q, (
+                f"the {EDGE_QUANTILE:.0%} quantile of its {e.size} strides' swing edges "
+                f"(log-normal: {q:.3g} m/s^2; the lowest {low:.3g})"
+            )
+    return low, f"the lowest of its {e.size} strides' swing edges, {low:.3g} m/s^2"
+
+
+def threshold_margin(
+    cal: Calibrated, spec: CalibrationSpec, priors: np.ndarray
+) -> dict[int, tuple[float, str]]:
+    """The free stance thresholds fitted too close under where stance would take in part of
+    a swing, each with the value to hold it at and the reason.
+
+    Per threshold, its legs' strides (the runtime at the fit's values, each threshold at
+    the lower of its fit and its prior, so that a stride the fit already split shows its
+    edge) give one swing edge each (:func:`pipeline.stance.swing_edges`); the highest
+    safe threshold is their :data:`EDGE_QUANTILE` quantile (log-normal) and at most the
+    lowest edge. A threshold fitted above it is held there: on a recording the fit did
+    not see, a threshold at the cliff cuts some strides' swings (paper preset seed 102,
+    the fold on S01's T01 and T02: the right threshold fitted 1.098 +- 0.003 m/s^2, just
+    over the lowest edge of T02's strides, 1.09; the held-out T03 read SD 4.9 %). Where
+    fewer than 3 strides have an edge, the lowest is the limit."""
+    from pipeline.process import process_leg, stance_signals
+    from pipeline.stance import swing_edges
+    from pipeline.study import gap_samples
+
+    from .params import leg_params
+
+    res = cal.result
+    params = res.problem.params
+    todo = [i for i, p in enumerate(params) if p.free and p.kind == "threshold"]
+    if not todo:
+        return {}
+    values = np.asarray(res.values, dtype=float)
+    ref = values.copy()  # each threshold at the lower of its fit and its prior
+    for i in todo:
+        ref[i] = min(values[i], float(priors[i]))
+    edges: dict[int, list[np.ndarray]] = {i: [] for i in todo}
+    rows = np.asarray(res.problem.index)[: len(cal.legs)]
+    for leg, row in zip(cal.legs, rows, strict=True):
+        j = int(row[0])
+        if j not in edges:
+            continue
+        p = leg_params(spec, ref[row], leg.recording.mount)
+        rec = leg.recording
+        inserted = gap_samples(rec, p.fs_effective_hz)
+        r = process_leg(rec.acc_m_s2, rec.gyr_rad_s, p.fs_effective_hz, p, inserted=inserted)
+        stance, m, rate = stance_signals(
+            rec.acc_m_s2, rec.gyr_rad_s, p.fs_effective_hz, p, inserted=inserted
+        )
+        clean = np.array([not f for f in r.strides.flags], bool)
+        e = swing_edges(
+            m,
+            rate,
+            p.stationary_gyr_rad_s,
+            stance,
+            r.strides.i_start[clean],
+            r.strides.i_end[clean],
+            p.fs_effective_hz,
+        )
+        edges[j].append(e[np.isfinite(e)])
+    out = {}
+    for i in todo:
+        limit = safe_threshold(np.concatenate(edges[i]) if edges[i] else np.zeros(0))
+        if limit is not None and values[i] > limit[0]:
+            out[i] = (
+                limit[0],
+                f"fitted {values[i]:.4g} m/s^2, too close under where stance would take in "
+                f"part of a swing: held at {limit[1]}, a margin under that edge",
+            )
+    return out
 
 
 def _first_to_hold(params, weak: dict[int, str]) -> dict[int, str]:
