@@ -7,11 +7,20 @@ switch it on for the whole process: the entry points that fit (``gaitcal calibra
 call :func:`enable_x64` first. Tracing the twin without it raises a
 :class:`~pipeline.errors.FitError` that says so (see :func:`require_x64`), rather than
 computing in float32.
+
+Compiled functions are kept on disk between processes (JAX's persistent compilation
+cache, :func:`enable_compilation_cache`, switched on by :func:`enable_x64`): the first
+calibration on a machine compiles the twin and the solver, later processes load them.
+``GAITCAL_JAX_CACHE`` names the folder (default ``$XDG_CACHE_HOME/gaitcal/jax``, else
+``~/.cache/gaitcal/jax``); ``GAITCAL_JAX_CACHE=off`` turns it off. ``JAX_COMPILATION_CACHE_DIR``,
+where set, is JAX's own and is left alone.
 """
 
 from __future__ import annotations
 
+import os
 from functools import partial
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -20,12 +29,42 @@ from pipeline.errors import FitError
 
 
 def enable_x64() -> None:
-    """Switch JAX to float64 (``jax_enable_x64``) for this process; idempotent.
+    """Switch JAX to float64 (``jax_enable_x64``) for this process, and the persistent
+    compilation cache on (:func:`enable_compilation_cache`); idempotent.
 
     Call it before the first JAX array is made: arrays made before keep their float32.
     """
     if not jax.config.jax_enable_x64:
         jax.config.update("jax_enable_x64", True)
+    enable_compilation_cache()
+
+
+def compilation_cache_dir() -> Path | None:
+    """The folder of the persistent compilation cache (see the module docstring); None
+    where it is turned off."""
+    name = os.environ.get("GAITCAL_JAX_CACHE", "")
+    if name.strip().lower() in ("off", "0", "no", "false", "none"):
+        return None
+    if name:
+        return Path(name).expanduser()
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "gaitcal" / "jax"
+
+
+def enable_compilation_cache() -> None:
+    """Keep compiled functions on disk (JAX's persistent compilation cache) in
+    :func:`compilation_cache_dir`, unless JAX's own ``JAX_COMPILATION_CACHE_DIR`` or an
+    earlier call set one; idempotent. A folder that cannot be made leaves it off."""
+    if jax.config.jax_compilation_cache_dir or os.environ.get("JAX_COMPILATION_CACHE_DIR"):
+        return
+    folder = compilation_cache_dir()
+    if folder is None:
+        return
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError:
+        return
+    jax.config.update("jax_compilation_cache_dir", str(folder))
 
 
 def require_x64() -> None:

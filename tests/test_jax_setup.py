@@ -121,3 +121,60 @@ def test_recurrence_jacobian_equals_jaxs_derivative_of_the_scan(reverse):
     ours, plain = ours(alpha, u), plain(alpha, u)
     for a, b in zip(ours, plain, strict=True):
         np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-14)
+
+
+def test_compiled_functions_are_kept_on_disk_between_processes(tmp_path):
+    """enable_x64 switches JAX's persistent compilation cache on, in GAITCAL_JAX_CACHE:
+    a function compiled in one process is written there and found by the next (JAX
+    counts the hit); GAITCAL_JAX_CACHE=off leaves the cache off."""
+    code = """
+        import jax, jax.numpy as jnp
+        from calib._jax import enable_x64
+        enable_x64()
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0)
+        jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
+        from jax._src import monitoring
+        hits = []
+        monitoring.register_event_listener(
+            lambda name, **kw: hits.append(name) if "cache_hits" in name else None
+        )
+        f = jax.jit(lambda x: jnp.sin(x) @ jnp.cos(x).T + 3.0)
+        f(jnp.ones((7, 5))).block_until_ready()
+        print(jax.config.jax_compilation_cache_dir, len(hits))
+    """
+
+    def run(env_value):
+        env = {k: v for k, v in os.environ.items() if k != "JAX_COMPILATION_CACHE_DIR"}
+        env["GAITCAL_JAX_CACHE"] = env_value
+        res = subprocess.run(
+            [sys.executable, "-c", textwrap.dedent(code)],
+            capture_output=True,
+            text=True,
+            timeout=300,
+            env=env,
+        )
+        assert res.returncode == 0, res.stderr
+        return res.stdout.split()
+
+    folder = tmp_path / "cache"
+    first = run(str(folder))
+    assert first == [str(folder), "0"]
+    assert any(folder.iterdir())  # the compiled function was written
+    again = run(str(folder))  # and loaded by the next process
+    assert again[0] == str(folder) and int(again[1]) >= 1
+    assert run("off")[0] == "None"
+
+
+def test_the_cache_folder_follows_the_environment(monkeypatch, tmp_path):
+    from calib._jax import compilation_cache_dir
+
+    monkeypatch.delenv("GAITCAL_JAX_CACHE", raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    assert compilation_cache_dir() == tmp_path / "gaitcal" / "jax"
+    monkeypatch.delenv("XDG_CACHE_HOME")
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    assert compilation_cache_dir() == tmp_path / "home" / ".cache" / "gaitcal" / "jax"
+    monkeypatch.setenv("GAITCAL_JAX_CACHE", "~/c")
+    assert compilation_cache_dir() == tmp_path / "home" / "c"
+    monkeypatch.setenv("GAITCAL_JAX_CACHE", "OFF")
+    assert compilation_cache_dir() is None
