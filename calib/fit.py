@@ -268,6 +268,8 @@ def solve(
     J = np.asarray(jacobian(u, args))[:, free]  # the fixed values' columns are zero
     gain = gauss_newton_gain(J, r)
     converged, msg = convergence(ok_all, gain)
+    if not converged:
+        converged, msg, u, r, J = _try_the_step(value, jacobian, args, u, r, J, free, gain, msg)
     for _ in range(max_continue):  # the hardest temperature goes on while a step gains
         if converged:
             break
@@ -279,6 +281,8 @@ def solve(
         J = np.asarray(jacobian(u, args))[:, free]
         gain = gauss_newton_gain(J, r)
         converged, msg = convergence(ok, gain)  # the verdict of the run that ends here
+        if not converged:
+            converged, msg, u, r, J = _try_the_step(value, jacobian, args, u, r, J, free, gain, msg)
         say(
             f"continued at {temperatures[-1]:g} m/s^2: cost {float(0.5 * r @ r):.4g}, a "
             f"Gauss-Newton step would gain {gain:.2g} ({int(sol.stats['num_steps'])} steps, "
@@ -332,6 +336,53 @@ def convergence(solver_ok: bool, gain: float) -> tuple[bool, str]:
         f"did not converge: a Gauss-Newton step from the result would still lower the cost "
         f"by {gain:.2%} (converged means under {CONVERGED_GAIN:.0e} of it)"
     )
+
+
+#: Fractions of the Gauss-Newton step tried from a result that has not converged by the
+#: linear prediction (:func:`_try_the_step`).
+STEP_FRACTIONS = (1.0, 0.5, 0.25, 0.125)
+
+
+def _try_the_step(value, jacobian, args, u, r, J, free, gain, msg):
+    """A result that has not converged by the linear prediction (:func:`gauss_newton_gain`
+    over :data:`CONVERGED_GAIN`) takes the Gauss-Newton step itself, at the fractions
+    :data:`STEP_FRACTIONS`, in the residual the fit minimises (the hardest temperature).
+
+    The hard-limit residual is not smooth everywhere (a stride's stance edge moves by
+    whole samples), so a step the quadratic predicts to gain may gain nothing: where no
+    fraction lowers the cost by more than :data:`CONVERGED_GAIN` of it, no step from the
+    result does, and the fit has converged (said so, with both figures). Else the best
+    point along the step is taken and the verdict stands (the caller goes on from it).
+    Returns ``(converged, message, u, r, J)``."""
+    cost = float(0.5 * r @ r)
+    rr, JJ, col, U, sv, Vt = _live_svd(r, J)
+    if not (np.isfinite(cost) and cost > 0 and sv.size and sv.max() > 0):
+        return False, msg, u, r, J
+    keep = sv > 1e-6 * sv.max()
+    step_n = -(Vt[keep].T @ ((U[:, keep].T @ rr) / sv[keep]))
+    step = np.zeros(len(free))
+    step[np.flatnonzero(free)] = step_n / np.where(col > 0, col, 1.0)
+    best_cost, best_u = cost, None
+    for frac in STEP_FRACTIONS:
+        uu = jnp.asarray(np.asarray(u) + frac * step)
+        r_try = np.asarray(value(uu, args))
+        c = float(0.5 * r_try @ r_try)
+        if np.isfinite(c) and c < best_cost:
+            best_cost, best_u = c, uu
+    realised = (cost - best_cost) / cost
+    if realised <= CONVERGED_GAIN:
+        return (
+            True,
+            f"converged (a Gauss-Newton step was predicted to lower the cost by {gain:.2%};"
+            f" taken, it and 1/2, 1/4, 1/8 of it lower it by {max(realised, 0.0):.1e} of it"
+            f" at most, under {CONVERGED_GAIN:.0e}: the residual is not smooth there)",
+            u,
+            r,
+            J,
+        )
+    r_new = np.asarray(value(best_u, args))
+    J_new = np.asarray(jacobian(best_u, args))[:, free]
+    return False, msg, best_u, r_new, J_new
 
 
 def gauss_newton_gain(J: np.ndarray, r: np.ndarray) -> float:

@@ -558,6 +558,42 @@ def test_gauss_newton_gain_in_closed_form():
     assert gauss_newton_gain(A, np.where(np.arange(30) == 3, np.nan, -b)) == np.inf
 
 
+def test_a_step_predicted_to_gain_is_taken_before_a_fit_is_called_unconverged():
+    """Closed form, one value: a residual that steps in whole tenths (as the hard limit's
+    stance edges move by whole samples) has slope 1 by its Jacobian, so a Gauss-Newton
+    step is predicted to remove all the cost; taken, no fraction of it lowers the cost,
+    so the fit has converged and says both figures. A linear residual's step removes the
+    cost: the verdict stands, and the point moves there."""
+    from calib.fit import _try_the_step, convergence, gauss_newton_gain
+
+    def stepped(u, args):
+        return np.round(np.asarray(u) * 10.0) / 10.0 + 0.04
+
+    def linear(u, args):
+        return np.asarray(u) + 0.04
+
+    def jac(u, args):
+        return np.ones((1, 1))
+
+    free = np.array([True])
+    u0 = np.zeros(1)
+    for value, want in ((stepped, True), (linear, False)):
+        r, J = value(u0, None), jac(u0, None)
+        gain = gauss_newton_gain(J, r)
+        assert gain == pytest.approx(1.0)
+        ok, msg = convergence(False, gain)
+        assert not ok
+        ok, msg, u, r2, _ = _try_the_step(value, jac, None, u0, r, J, free, gain, msg)
+        assert ok is want
+        if want:
+            assert "predicted to lower the cost by 100.00%" in msg and "not smooth" in msg
+            assert np.array_equal(u, u0)
+        else:
+            assert "did not converge" in msg
+            np.testing.assert_allclose(np.asarray(u), [-0.04])
+            assert abs(r2[0]) < 1e-12
+
+
 @pytest.mark.slow
 def test_a_fit_that_does_not_converge_writes_nothing(sim, mocap_fit, tmp_path, capsys, monkeypatch):
     """A fit stopped far from a stationary point (one solver step per solve) is an error
