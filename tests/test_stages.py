@@ -303,10 +303,12 @@ def test_the_safe_threshold_keeps_a_margin_from_the_swing_edges():
     assert safe_threshold(np.array([np.inf, np.inf])) is None
     # fewer than three edges: the lowest
     assert safe_threshold(np.array([1.5, 1.2, np.inf]))[0] == 1.2
-    # log-normal edges (log SD 0.1 about log 1.5): the 1 % quantile, under the lowest
+    # log-normal edges (log SD 0.1 about log 1.5): the 1 % bound of the prediction
+    # interval of a sixth stride (Student's t with 4 degrees of freedom: 3.747), under the
+    # lowest
     e = np.exp(np.log(1.5) + 0.1 * np.array([-1.0, -0.5, 0.0, 0.5, 1.0]))
-    q = np.exp(np.log(1.5) - 2.326 * np.std(np.log(e), ddof=1))
+    q = np.exp(np.log(1.5) - 3.747 * np.sqrt(1.2) * np.std(np.log(e), ddof=1))
     limit, how = safe_threshold(e)
-    assert limit == pytest.approx(q) and limit < e.min() and "1% quantile" in how
+    assert limit == pytest.approx(q, rel=1e-4) and limit < e.min() and "1% bound" in how
     # edges all alike: the lowest
     assert safe_threshold(np.full(4, 1.3))[0] == pytest.approx(1.3)

@@ -205,12 +205,13 @@ def _calibrate(study, spec, *, n_buffer, n_contacts, n_legs) -> Calibrated:
 
 
 #: The margin of a fitted stance threshold from the swing edges of its strides
-#: (:func:`pipeline.stance.swing_edges`): at most their ``EDGE_QUANTILE`` quantile under a
-#: log-normal fit (mean - 2.33 SD of the log edges), and under the lowest of them. A
+#: (:func:`pipeline.stance.swing_edges`): at most the lower ``EDGE_QUANTILE`` bound of
+#: the prediction interval of a new stride's edge, under a log-normal fit to the ``n``
+#: edges (``mean - t(n-1) sd sqrt(1 + 1/n)`` of their logs, Student's t, as the few strides
+#: of a trial or two leave the spread itself uncertain), and under the lowest of them. A
 #: stride of a new recording that moves like the fitting strides then reaches its edge
 #: about once in a hundred.
 EDGE_QUANTILE = 0.01
-_EDGE_Z = 2.326  # the standard normal's 1 % quantile, below its mean
 
 
 def safe_threshold(edges: np.ndarray) -> tuple[float, str] | None:
@@ -223,12 +224,16 @@ def safe_threshold(edges: np.ndarray) -> tuple[float, str] | None:
         return None
     low = float(e.min())
     if e.size >= 3:
+        from scipy.stats import t as student_t
+
         lg = np.log(e)
-        q = float(np.exp(lg.mean() - _EDGE_Z * lg.std(ddof=1)))
+        n = e.size
+        z = float(student_t.ppf(1.0 - EDGE_QUANTILE, n - 1)) * np.sqrt(1.0 + 1.0 / n)
+        q = float(np.exp(lg.mean() - z * lg.std(ddof=1)))
         if q < low:
             return q, (
-                f"the {EDGE_QUANTILE:.0%} quantile of its {e.size} strides' swing edges "
-                f"(log-normal: {q:.3g} m/s^2; the lowest {low:.3g})"
+                f"the {EDGE_QUANTILE:.0%} bound of a new stride's edge predicted from its {n}"
+                f" strides' swing edges (log-normal: {q:.3g} m/s^2; the lowest {low:.3g})"
             )
     return low, f"the lowest of its {e.size} strides' swing edges, {low:.3g} m/s^2"
 
