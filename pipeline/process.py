@@ -133,21 +133,29 @@ def stance_signals(
     recording: ``(stance, filtered magnitude, filtered rate or None)``
     (:func:`pipeline.stance.detect_stance` about the gyroscope bias of the still samples).
     For :func:`pipeline.stance.swing_edges`."""
-    still = still_samples(acc_m_s2, gyr_rad_s, fs_hz, p)
+    _, _, stance, info = _stance_of(acc_m_s2, gyr_rad_s, fs_hz, p, inserted)
+    return stance, info.magnitude_m_s2, info.rate_rad_s
+
+
+def _stance_of(acc_m_s2, gyr_rad_s, fs_hz, params: LegParams, inserted):
+    """``(still, gyroscope bias, stance, StanceInfo)``: the still samples (none in a filled
+    gap), the bias from them, and stance gated on the rate about that bias."""
+    still = still_samples(acc_m_s2, gyr_rad_s, fs_hz, params)
     if inserted is not None and inserted.any():
-        still = still & ~inserted
+        still = still & ~inserted  # a filled gap is not a rest: no bias from it
+    bias = gyro_bias(gyr_rad_s, still)
     stance, info = detect_stance(
         acc_m_s2,
         fs_hz,
-        p.stationary_threshold_m_s2,
-        hp_cutoff_hz=p.hp_cutoff_hz,
-        lp_cutoff_hz=p.lp_cutoff_hz,
-        edge=p.filter_edge,
+        params.stationary_threshold_m_s2,
+        hp_cutoff_hz=params.hp_cutoff_hz,
+        lp_cutoff_hz=params.lp_cutoff_hz,
+        edge=params.filter_edge,
         gyr_rad_s=gyr_rad_s,
-        gyr_threshold_rad_s=p.stationary_gyr_rad_s,
-        gyr_bias_rad_s=gyro_bias(gyr_rad_s, still),
+        gyr_threshold_rad_s=params.stationary_gyr_rad_s,
+        gyr_bias_rad_s=bias,
     )
-    return stance, info.magnitude_m_s2, info.rate_rad_s
+    return still, bias, stance, info
 
 
 def walking_bouts(stance: np.ndarray, fs_hz: float, bout_rest_s: float) -> np.ndarray:
@@ -596,21 +604,7 @@ def _process_piece(
             f"recording too short: {n} samples at {fs_hz:g} Hz is under 2 s;"
             " at least two strides are needed"
         )
-    still = still_samples(acc_m_s2, gyr_rad_s, fs_hz, params)
-    if inserted is not None and inserted.any():
-        still = still & ~inserted  # a filled gap is not a rest: no bias from it
-    bias_all = gyro_bias(gyr_rad_s, still)
-    stance, sinfo = detect_stance(
-        acc_m_s2,
-        fs_hz,
-        params.stationary_threshold_m_s2,
-        hp_cutoff_hz=params.hp_cutoff_hz,
-        lp_cutoff_hz=params.lp_cutoff_hz,
-        edge=params.filter_edge,
-        gyr_rad_s=gyr_rad_s,
-        gyr_threshold_rad_s=params.stationary_gyr_rad_s,
-        gyr_bias_rad_s=bias_all,
-    )
+    still, bias_all, stance, sinfo = _stance_of(acc_m_s2, gyr_rad_s, fs_hz, params, inserted)
     warnings = []
     if not stance.any():
         raise InputError(
