@@ -540,8 +540,12 @@ def _fit_rounds(su: Setup, spec: CalibrationSpec, temps) -> Calibrated:
         # threshold must not wander to where the runtime's contacts break.
         start = np.array([p.init for p in problem.params])
         is_thr = np.array([p.kind == "threshold" for p in problem.params])
-        keep_thr = np.where(is_thr, start, fitted.values)
-        candidates = [(fitted.values, "full"), (keep_thr, "thresholds kept")]
+        # the thresholds back at their priors (the mount's defaults), where the first
+        # structure was built: a threshold held where a round happened to leave it would
+        # be a value the data did not determine, exported and used (paper seed 101, a
+        # fold: S01 right held at 1.09 m/s^2, over its swing edges; H01 right at 0.11)
+        keep_thr = np.where(is_thr, su.priors, fitted.values)
+        candidates = [(fitted.values, "full"), (keep_thr, "thresholds at their priors")]
         candidates += [
             (_between(problem, start, fitted.values, 0.5**h), f"{0.5**h:g}") for h in range(1, 4)
         ]
@@ -587,16 +591,18 @@ def _fit_rounds(su: Setup, spec: CalibrationSpec, temps) -> Calibrated:
         )
         # the edges are the solve's, at its result: at other values they mean nothing
         result = fitted if how == "full" else replace(fitted, values=values, edges=())
-        if how == "thresholds kept":
-            # the thresholds the fit wanted break the runtime's contacts: hold them
+        if how == "thresholds at their priors":
+            # the thresholds the fit wanted break the runtime's contacts: hold them at
+            # their priors
             problem = replace(
                 problem,
                 params=tuple(
                     replace(
                         p,
                         free=False,
-                        reason="held: moving it further breaks the runtime's "
-                        "contact detection (strides no longer match the mocap)",
+                        reason="not determined: the fitted value breaks the runtime's "
+                        "contact detection (strides no longer match the mocap); kept at "
+                        "the mount's default",
                     )
                     if p.kind == "threshold"
                     else p
@@ -605,7 +611,8 @@ def _fit_rounds(su: Setup, spec: CalibrationSpec, temps) -> Calibrated:
             )
             notes.append(
                 f"round {rounds}: the fitted thresholds change the runtime's contacts"
-                " so that strides no longer match the mocap; thresholds held"
+                " so that strides no longer match the mocap; thresholds held at their"
+                " priors (the mount's defaults)"
             )
         elif how != "full":
             notes.append(
