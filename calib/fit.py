@@ -270,6 +270,7 @@ def solve(
     converged, msg = convergence(ok_all, gain)
     if not converged:
         converged, msg, u, r, J = _try_the_step(value, jacobian, args, u, r, J, free, gain, msg)
+        gain = gauss_newton_gain(J, r)
     for _ in range(max_continue):  # the hardest temperature goes on while a step gains
         if converged:
             break
@@ -283,6 +284,7 @@ def solve(
         converged, msg = convergence(ok, gain)  # the verdict of the run that ends here
         if not converged:
             converged, msg, u, r, J = _try_the_step(value, jacobian, args, u, r, J, free, gain, msg)
+            gain = gauss_newton_gain(J, r)
         say(
             f"continued at {temperatures[-1]:g} m/s^2: cost {float(0.5 * r @ r):.4g}, a "
             f"Gauss-Newton step would gain {gain:.2g} ({int(sol.stats['num_steps'])} steps, "
@@ -382,7 +384,7 @@ def _try_the_step(value, jacobian, args, u, r, J, free, gain, msg):
         )
     r_new = np.asarray(value(best_u, args))
     J_new = np.asarray(jacobian(best_u, args))[:, free]
-    return False, msg, best_u, r_new, J_new
+    return (*convergence(False, gauss_newton_gain(J_new, r_new)), best_u, r_new, J_new)
 
 
 def gauss_newton_gain(J: np.ndarray, r: np.ndarray) -> float:

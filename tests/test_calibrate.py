@@ -472,16 +472,6 @@ def test_pivot_radius_is_fitted_only_across_wearers_who_share_devices(sim):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason=(
-        "issue 18, open: on issue 16's simulator (paper wearers at 0.31/0.24 m, stance roll)"
-        " with the reference between marker-found stances, the fit of one trial per wearer"
-        " does not converge ('a Gauss-Newton step from the result would still lower the cost"
-        " by 0.58 %'; before the slow-step fix of the reference: 'threshold of H01 (right)"
-        " ran to its bound (0.0677)')"
-    ),
-)
 def test_shank_fit_with_a_pivot_radius_centres_every_wearer_leg(tmp_path):
     """Two wearers sharing a shank-mounted pair (pivot-aware update): the second wearer's
     radius is fitted, which leaves every wearer leg's mean stride error on the fitted
@@ -1056,7 +1046,11 @@ def test_a_solve_that_has_not_converged_goes_on_at_the_hardest_temperature(sim):
     """From the start, three solver steps per run at the hardest temperature (a fresh
     run's first step only sets up its trust region, so one step per run never moves):
     without continuing it stops far from the minimum (not converged); continuing from where
-    each run stopped lowers the cost and the Gauss-Newton gain left, and says so per run."""
+    each run stopped lowers the cost, and says so per run. (The Gauss-Newton gain left is
+    not compared: the run without continuing also takes the Gauss-Newton step itself at
+    its end, and on the hard-limit residual, which is not smooth, that linear prediction
+    need not fall as the cost does: 7.0e-4 there against 7.8e-4 after 30 runs at a lower
+    cost.)"""
     from calib.calibrate.params import resolve_settings
     from calib.calibrate.structure import initial_problem
     from calib.fit import solve
@@ -1069,6 +1063,5 @@ def test_a_solve_that_has_not_converged_goes_on_at_the_hardest_temperature(sim):
     more = solve(problem, max_continue=30, progress=lines.append, **kw)
     assert not few.converged
     assert more.steps > few.steps and more.cost_after < few.cost_after
-    assert more.gain < few.gain
     runs = sum(line.startswith("continued at 0.005 m/s^2") for line in lines)
     assert 1 <= runs <= 30

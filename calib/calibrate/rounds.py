@@ -247,9 +247,12 @@ def threshold_margin(
     Per threshold, its legs' strides (the runtime at the fit's values, each threshold at
     the lower of its fit and its prior, so that a stride the fit already split shows its
     edge) give one swing edge each (:func:`pipeline.stance.swing_edges`); the highest
-    safe threshold is their :data:`EDGE_QUANTILE` quantile (log-normal) and at most the
-    lowest edge. A threshold fitted above it is held there: on a recording the fit did
-    not see, a threshold at the cliff cuts some strides' swings (paper preset seed 102,
+    safe threshold is the :data:`EDGE_QUANTILE` bound of :func:`safe_threshold`. A
+    threshold fitted above it is held there, never under the mount's default (the prior):
+    one the fit raised over a bound that lies under the default goes back to the default
+    (the few strides of a short fit can put the bound far down: pyshoe-vicon, one walk with
+    4 strides that have an edge, 0.053 m/s^2), and one fitted under the default is left.
+    On a recording the fit did not see, a threshold at the cliff cuts some strides' swings (paper preset seed 102,
     the fold on S01's T01 and T02: the right threshold fitted 1.098 +- 0.003 m/s^2, just
     over the lowest edge of T02's strides, 1.09; the held-out T03 read SD 4.9 %). Where
     fewer than 3 strides have an edge, the lowest is the limit."""
@@ -295,11 +298,23 @@ def threshold_margin(
     out = {}
     for i in todo:
         limit = safe_threshold(np.concatenate(edges[i]) if edges[i] else np.zeros(0))
-        if limit is not None and values[i] > limit[0]:
+        if limit is None:
+            continue
+        default = float(priors[i])
+        if values[i] > max(limit[0], default):
+            at, how = (
+                (limit[0], f"held at {limit[1]}, a margin under that edge")
+                if limit[0] >= default
+                else (
+                    default,
+                    f"{limit[1]} is under the mount's default: kept at the default, "
+                    f"{default:.4g} m/s^2",
+                )
+            )
             out[i] = (
-                limit[0],
+                at,
                 f"fitted {values[i]:.4g} m/s^2, too close under where stance would take in "
-                f"part of a swing: held at {limit[1]}, a margin under that edge",
+                f"part of a swing: {how}",
             )
     return out
 

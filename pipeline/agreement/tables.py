@@ -35,6 +35,24 @@ REFERENCE_COLUMNS = [
 ]
 
 
+#: The columns :func:`strides_frame` adds per stride before the errors.
+_EXTRA_COLUMNS = [
+    "group",
+    "device",
+    "fs_used_hz",
+    "fs_source",
+    "ref_length_m",
+    "ref_length_3d_m",
+    "ref_length_horizontal_m",
+    "captured",
+    "trusted_",
+    "t_start_mocap_s",
+    "t_end_mocap_s",
+    "mocap_duration_s",
+    "ref_events_length_m",
+]
+
+
 def strides_frame(
     runs: Iterable[TrialRun], matches: Iterable[LegMatch], length: str
 ) -> pd.DataFrame:
@@ -87,7 +105,9 @@ def strides_frame(
                 )[k],
             )
         extra.append(rec)
-    ext = pd.DataFrame(extra, index=base.index)
+    ext = pd.DataFrame(
+        extra, index=base.index, columns=_EXTRA_COLUMNS
+    )  # columns: even with no stride
     out = pd.concat([base, ext], axis=1)
     imu = out["length_m"] if length == "3d" else out["length_horizontal_m"]
     out["eps_mm"] = 1000.0 * (imu - out["ref_length_m"])
