@@ -553,7 +553,7 @@ def test_a_step_predicted_to_gain_is_taken_before_a_fit_is_called_unconverged():
     stance edges move by whole samples) has slope 1 by its Jacobian, so a Gauss-Newton
     step is predicted to remove all the cost; taken, no fraction of it lowers the cost,
     so the fit has converged and says both figures. A linear residual's step removes the
-    cost: the verdict stands, and the point moves there."""
+    cost: the point moves there, where no step is left to gain."""
     from calib.fit import _try_the_step, convergence, gauss_newton_gain
 
     def stepped(u, args):
@@ -567,21 +567,20 @@ def test_a_step_predicted_to_gain_is_taken_before_a_fit_is_called_unconverged():
 
     free = np.array([True])
     u0 = np.zeros(1)
-    for value, want in ((stepped, True), (linear, False)):
+    for value, smooth in ((stepped, False), (linear, True)):
         r, J = value(u0, None), jac(u0, None)
         gain = gauss_newton_gain(J, r)
         assert gain == pytest.approx(1.0)
         ok, msg = convergence(False, gain)
         assert not ok
         ok, msg, u, r2, _ = _try_the_step(value, jac, None, u0, r, J, free, gain, msg)
-        assert ok is want
-        if want:
+        assert ok
+        if smooth:  # moved to the minimum, judged there
+            np.testing.assert_allclose(np.asarray(u), [-0.04])
+            assert abs(r2[0]) < 1e-12 and "not smooth" not in msg
+        else:  # stayed, converged by the step it took
             assert "predicted to lower the cost by 100.00%" in msg and "not smooth" in msg
             assert np.array_equal(u, u0)
-        else:
-            assert "did not converge" in msg
-            np.testing.assert_allclose(np.asarray(u), [-0.04])
-            assert abs(r2[0]) < 1e-12
 
 
 @pytest.mark.slow
