@@ -269,8 +269,9 @@ def solve(
     gain = gauss_newton_gain(J, r)
     converged, msg = convergence(ok_all, gain)
     if not converged:
-        converged, msg, u, r, J = _try_the_step(value, jacobian, args, u, r, J, free, gain, msg)
-        gain = gauss_newton_gain(J, r)
+        converged, msg, u, r, J, gain = _try_the_step(
+            value, jacobian, args, u, r, J, free, gain, msg
+        )
     for _ in range(max_continue):  # the hardest temperature goes on while a step gains
         if converged:
             break
@@ -283,8 +284,9 @@ def solve(
         gain = gauss_newton_gain(J, r)
         converged, msg = convergence(ok, gain)  # the verdict of the run that ends here
         if not converged:
-            converged, msg, u, r, J = _try_the_step(value, jacobian, args, u, r, J, free, gain, msg)
-            gain = gauss_newton_gain(J, r)
+            converged, msg, u, r, J, gain = _try_the_step(
+                value, jacobian, args, u, r, J, free, gain, msg
+            )
         say(
             f"continued at {temperatures[-1]:g} m/s^2: cost {float(0.5 * r @ r):.4g}, a "
             f"Gauss-Newton step would gain {gain:.2g} ({int(sol.stats['num_steps'])} steps, "
@@ -354,12 +356,13 @@ def _try_the_step(value, jacobian, args, u, r, J, free, gain, msg):
     whole samples), so a step the quadratic predicts to gain may gain nothing: where no
     fraction lowers the cost by more than :data:`CONVERGED_GAIN` of it, no step from the
     result does, and the fit has converged (said so, with both figures). Else the best
-    point along the step is taken and the verdict stands (the caller goes on from it).
-    Returns ``(converged, message, u, r, J)``."""
+    point along the step is taken and judged there (the caller goes on from it).
+    Returns ``(converged, message, u, r, J, gain)``, ``gain`` the linear prediction at
+    the point returned."""
     cost = float(0.5 * r @ r)
-    rr, JJ, col, U, sv, Vt = _live_svd(r, J)
+    rr, _, col, U, sv, Vt = _live_svd(r, J)
     if not (np.isfinite(cost) and cost > 0 and sv.size and sv.max() > 0):
-        return False, msg, u, r, J
+        return False, msg, u, r, J, gain
     keep = sv > 1e-6 * sv.max()
     step_n = -(Vt[keep].T @ ((U[:, keep].T @ rr) / sv[keep]))
     step = np.zeros(len(free))
@@ -373,18 +376,21 @@ def _try_the_step(value, jacobian, args, u, r, J, free, gain, msg):
             best_cost, best_u = c, uu
     realised = (cost - best_cost) / cost
     if realised <= CONVERGED_GAIN:
+        parts = ", ".join(f"1/{round(1 / f)}" for f in STEP_FRACTIONS if f < 1)
         return (
             True,
             f"converged (a Gauss-Newton step was predicted to lower the cost by {gain:.2%};"
-            f" taken, it and 1/2, 1/4, 1/8 of it lower it by {max(realised, 0.0):.1e} of it"
+            f" taken, it and {parts} of it lower it by {max(realised, 0.0):.1e} of it"
             f" at most, under {CONVERGED_GAIN:.0e}: the residual is not smooth there)",
             u,
             r,
             J,
+            gain,
         )
     r_new = np.asarray(value(best_u, args))
     J_new = np.asarray(jacobian(best_u, args))[:, free]
-    return (*convergence(False, gauss_newton_gain(J_new, r_new)), best_u, r_new, J_new)
+    gain_new = gauss_newton_gain(J_new, r_new)
+    return (*convergence(False, gain_new), best_u, r_new, J_new, gain_new)
 
 
 def gauss_newton_gain(J: np.ndarray, r: np.ndarray) -> float:

@@ -573,7 +573,7 @@ def test_a_step_predicted_to_gain_is_taken_before_a_fit_is_called_unconverged():
         assert gain == pytest.approx(1.0)
         ok, msg = convergence(False, gain)
         assert not ok
-        ok, msg, u, r2, _ = _try_the_step(value, jac, None, u0, r, J, free, gain, msg)
+        ok, msg, u, r2, _, _ = _try_the_step(value, jac, None, u0, r, J, free, gain, msg)
         assert ok
         if smooth:  # moved to the minimum, judged there
             np.testing.assert_allclose(np.asarray(u), [-0.04])

@@ -252,10 +252,11 @@ def threshold_margin(
     one the fit raised over a bound that lies under the default goes back to the default
     (the few strides of a short fit can put the bound far down: pyshoe-vicon, one walk with
     4 strides that have an edge, 0.053 m/s^2), and one fitted under the default is left.
-    On a recording the fit did not see, a threshold at the cliff cuts some strides' swings (paper preset seed 102,
-    the fold on S01's T01 and T02: the right threshold fitted 1.098 +- 0.003 m/s^2, just
-    over the lowest edge of T02's strides, 1.09; the held-out T03 read SD 4.9 %). Where
-    fewer than 3 strides have an edge, the lowest is the limit."""
+    On a recording the fit did not see, a threshold at the cliff cuts some strides'
+    swings (paper preset seed 102, the fold on S01's T01 and T02: the right threshold
+    fitted 1.098 +- 0.003 m/s^2, just over the lowest edge of T02's strides, 1.09; the
+    held-out T03 read SD 4.9 %). Where fewer than 3 strides have an edge, the lowest is
+    the limit."""
     from pipeline.process import process_leg, stance_signals
     from pipeline.stance import swing_edges
     from pipeline.study import gap_samples

@@ -105,9 +105,8 @@ def strides_frame(
                 )[k],
             )
         extra.append(rec)
-    ext = pd.DataFrame(
-        extra, index=base.index, columns=_EXTRA_COLUMNS
-    )  # columns: even with no stride
+    # the columns named: a leg with no stride still gets them
+    ext = pd.DataFrame(extra, index=base.index, columns=_EXTRA_COLUMNS)
     out = pd.concat([base, ext], axis=1)
     imu = out["length_m"] if length == "3d" else out["length_horizontal_m"]
     out["eps_mm"] = 1000.0 * (imu - out["ref_length_m"])
