@@ -68,6 +68,10 @@ class LegData(NamedTuple):
     """``(3,)`` ankle-to-sensor vector of the pivot-aware update (sensor frame), at
     :attr:`pipeline.params.LegParams.pivot_radius_m`, or the runtime's estimate where
     that is ``None``."""
+    swing: np.ndarray
+    """``(N,)`` bool: the runtime's swing insides, where stance is no zero-velocity
+    period (:func:`pipeline.strides.swing_interior`); the twin's stance weight is 0
+    there."""
 
 
 def build_leg(
@@ -121,6 +125,9 @@ def build_leg(
     init[s:e] = 1.0
     still_n = np.zeros(N)
     still_n[:n] = still
+    swing = np.zeros(N, dtype=bool)
+    if res.swing is not None:
+        swing[:n] = res.swing
     slots = contact_slots(
         res.contacts,
         n_contacts,
@@ -144,6 +151,7 @@ def build_leg(
         slots.stride_mask,
         slots.length_mask,
         _pivot_r(params, res, acc_m_s2, (s, e)),
+        swing,
     )
 
 

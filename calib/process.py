@@ -179,6 +179,7 @@ def leg_and_radius_tangent(
         **rate_gate(data, temperature_m_s2, s),
     )
     w = jnp.where(data.valid, w, 1.0)  # padding is a sensor at rest
+    w = jnp.where(data.swing, 0.0, w)  # inside a swing: no zero-velocity period
     start = orientation.initial_orientation(data.gyr_rad_s, fs, init=data.init)
     pivot_r = _pivot(data, radius, s)
     res, info = integration.strapdown(

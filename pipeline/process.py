@@ -22,7 +22,7 @@ from .orientation import estimate_orientation, gyro_bias
 from .params import DEFAULTS, LegParams
 from .quaternion import conjugate, rotate
 from .stance import detect_stance, detect_still, runs
-from .strides import TURN_DEG, Strides, extract_strides, stride_points
+from .strides import TURN_DEG, Strides, extract_strides, stride_points, swing_interior
 
 __all__ = [
     "LegResult",
@@ -109,6 +109,10 @@ class LegResult(NamedTuple):
     pivot_r_m: tuple = ()
     """Per bout, the ``(3,)`` ankle-to-sensor vector the pivot-aware update used (sensor
     frame; empty for the plain update)."""
+    swing: np.ndarray | None = None
+    """``(n,)`` bool: the inside of each stride's swing, where the stance detector's
+    runs are not zero-velocity periods (:func:`pipeline.strides.swing_interior`);
+    ``stance`` is without them."""
 
 
 def still_samples(
@@ -430,6 +434,17 @@ def _bout_pivot(p: LegParams, acc, q, a_e, gyr_c, stance, fs, init_rest):
 
 
 def _process_bout(acc, gyr, stance, still, bias, fs, p: LegParams, ic_feature: str):
+    feat = jerkage(acc, fs) if ic_feature == "jerkage" else acc_magnitude_feature(acc, fs)
+    ic = initial_contacts(
+        feat,
+        stance,
+        fs,
+        min_interval_s=p.ic_min_interval_s,
+        rel_height=p.ic_rel_height,
+        search_s=p.ic_search_s,
+    )
+    swing = swing_interior(ic, stance, fs, search_s=p.ic_search_s)
+    stance = stance & ~swing
     q, info = estimate_orientation(
         acc,
         gyr,
@@ -453,17 +468,8 @@ def _process_bout(acc, gyr, stance, still, bias, fs, p: LegParams, ic_feature: s
         r_sensor, warning = _bout_pivot(p, acc, q, a_e, gyr_c, stance, fs, info.init_rest)
         vref = pivot_velocity(q, gyr_c, r_sensor)
     res = integrate(a_e, stance, fs, scale=p.scale, stance_velocity_m_s=vref)
-    feat = jerkage(acc, fs) if ic_feature == "jerkage" else acc_magnitude_feature(acc, fs)
-    ic = initial_contacts(
-        feat,
-        stance,
-        fs,
-        min_interval_s=p.ic_min_interval_s,
-        rel_height=p.ic_rel_height,
-        search_s=p.ic_search_s,
-    )
     yaw = np.cumsum(yaw_rate(q, gyr_c)) / fs
-    return res, feat, ic, yaw, r_sensor, warning
+    return res, feat, ic, yaw, r_sensor, warning, swing
 
 
 def process_leg(
@@ -531,6 +537,7 @@ def _join_pieces(
     warnings: list[str] = []
     position = np.zeros((n, 3))
     stance = np.zeros(n, dtype=bool)
+    swing = np.zeros(n, dtype=bool)
     feature = np.zeros(n)
     contacts, bouts, pivots, strides = [], [], [], []
     offset = np.zeros(3)
@@ -562,6 +569,7 @@ def _join_pieces(
         np.add(r.position_m, offset, out=position[a:b])
         offset = position[b - 1].copy()
         stance[a:b] = r.stance
+        swing[a:b] = r.swing
         feature[a:b] = r.feature
         contacts.append(r.contacts + a)
         bouts.append(r.bouts + a)
@@ -592,6 +600,7 @@ def _join_pieces(
         np.concatenate(bouts),
         tuple(warnings),
         tuple(pivots),
+        swing,
     )
 
 
@@ -625,6 +634,7 @@ def _process_piece(
         warnings.extend(gap_notes)
         gap_bouts = {int(s) for s, e in bouts if inserted[s] and not stance[s:e].any()}
     position = np.empty((n, 3))
+    swing = np.zeros(n, dtype=bool)
     feature = np.zeros(n)
     contacts = []
     open_end = n
@@ -641,7 +651,7 @@ def _process_piece(
             continue
         # a bout's bias from its own still samples, else from the recording's
         bias = None if still[s:e].any() else bias_all
-        res, feat, ic, yaw_b, r_b, w_b = _process_bout(
+        res, feat, ic, yaw_b, r_b, w_b, swing_b = _process_bout(
             acc_m_s2[s:e],
             gyr_rad_s[s:e],
             stance[s:e],
@@ -651,6 +661,8 @@ def _process_piece(
             params,
             ic_feature,
         )
+        stance[s:e] &= ~swing_b
+        swing[s:e] = swing_b
         if r_b is not None:
             pivots.append(r_b)
         if w_b:
@@ -695,4 +707,5 @@ def _process_piece(
         bouts,
         tuple(warnings),
         tuple(pivots),
+        swing,
     )

@@ -50,12 +50,13 @@ from typing import NamedTuple
 import numpy as np
 
 from .params import DEFAULTS, STRIDE_POINTS
-from .stance import runs
+from .stance import SWING_EDGE_SEP_S, runs
 
 __all__ = [
     "Strides",
     "extract_strides",
     "stride_points",
+    "swing_interior",
     "in_means",
     "length_trusted",
     "PHASE_FLAGS",
@@ -230,6 +231,56 @@ def stride_points(
     cap = max(1, int(round(STANCE_POINT_MAX_S * fs_hz)))
     mid = s + np.minimum((e - 1 - s) // 2, cap)
     return np.where(has, np.maximum(ic, mid), ic).astype(np.int64)
+
+
+def swing_interior(
+    contacts: np.ndarray,
+    stance: np.ndarray,
+    fs_hz: float,
+    *,
+    search_s: float = DEFAULTS.ic_search_s,
+) -> np.ndarray:
+    """``(n,)`` bool: the inside of each stride's swing, where stance is not a zero-velocity
+    period.
+
+    A stride's own stance is the run that holds its contact or begins within
+    ``search_s`` after it (as :func:`stride_points`), with the runs that follow it across
+    breaks shorter than :data:`pipeline.stance.SWING_EDGE_SEP_S`; the next stance is the
+    next contact's, with the runs before it across such breaks. The samples from that
+    separation after the one to that separation before the other are the swing's
+    inside: a stance run there lies in the swing, at least that far from both
+    stances, with a moving sample between (the segments of
+    :func:`pipeline.stance.swing_edges`). A zero-velocity update there stops a leg that
+    is moving at walking speed: paper preset seed 110, S01 right at a threshold of 0.87
+    m/s^2, two runs of 15 and 19 ms in the last 0.2 s of a swing, before the contact,
+    took that stride from 0.87 m to 0.26 m. Strides lasting over :data:`LONG_FACTOR`
+    times the median (a contact missed, a stance without one) and contacts without a
+    stance of their own have no inside.
+    """
+    st = np.asarray(stance, dtype=bool)
+    out = np.zeros(st.shape[0], dtype=bool)
+    ic = np.asarray(contacts, dtype=np.int64)
+    r = _stance_runs(st)
+    if ic.size < 2 or not r.shape[0]:
+        return out
+    k = _run_after(r, ic)
+    kk = np.minimum(k, r.shape[0] - 1)
+    own = (k < r.shape[0]) & (r[kk, 0] <= ic + int(round(search_s * fs_hz)))
+    dur = np.diff(ic)
+    normal = dur <= LONG_FACTOR * np.median(dur)
+    sep = max(1, int(round(SWING_EDGE_SEP_S * fs_hz)))
+    for i in np.flatnonzero(own[:-1] & own[1:] & normal):
+        a, b = int(kk[i]), int(kk[i + 1])
+        if b <= a:
+            continue
+        while a + 1 < b and r[a + 1, 0] - r[a, 1] < sep:
+            a += 1
+        while b - 1 > a and r[b, 0] - r[b - 1, 1] < sep:
+            b -= 1
+        lo, hi = r[a, 1] + sep, r[b, 0] - sep
+        if hi > lo:
+            out[lo:hi] = True
+    return out
 
 
 def _longest_moving(stance: np.ndarray, i0: np.ndarray, i1: np.ndarray) -> np.ndarray:

@@ -478,7 +478,9 @@ def test_shank_fit_with_a_pivot_radius_centres_every_wearer_leg(tmp_path):
     trials within 0.25 % (with the radius held at its setting the same fit leaves up to
     0.43 %, measured); the file carries the radius and the runtime reproduces the fit.
     With one trial per wearer the radius is not determined in stride terms, so
-    :func:`calibrate` would hold it at its prior (checked without a second fit)."""
+    :func:`calibrate` would hold it at its prior (checked without a second fit). Nor is
+    every threshold: since stance runs inside a swing are no zero-velocity periods, S01's
+    left runs to its lower bound and is held at its default, as calibrate does."""
     import calib.calibrate.rounds as R
     from calib.calibrate.params import resolve_settings
     from calib.calibrate.structure import initial_problem
@@ -489,8 +491,9 @@ def test_shank_fit_with_a_pivot_radius_centres_every_wearer_leg(tmp_path):
     s = simulate_study("paper", seed=3, mount="shank", n_trials=1)
     pivot = LegParams(zupt="pivot")
     spec = resolve_settings(CalibrationSpec({"mocap": 1.0}, base=pivot), s.study.trials)
-    # the fit itself (calibrate's first fit, before the export rule holds values back)
-    cal = R._fit_annealed(initial_problem(s.study.trials, spec), spec)
+    # the fit itself (calibrate's first fit, a threshold that runs to its bound held at
+    # its default, before the export rule holds values back)
+    cal, _, _ = R._fit_holding_thresholds(initial_problem(s.study.trials, spec), spec)
     radii = {p.owner: i for i, p in enumerate(cal.params) if p.kind == "pivot_radius"}
     first, second = s.study.subjects[0], s.study.subjects[1]
     assert set(radii) == {first, second}

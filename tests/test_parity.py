@@ -27,12 +27,14 @@ import numpy as np
 import pytest
 from conftest import SHARED_DATA
 
+from pipeline.events import initial_contacts, jerkage
 from pipeline.integration import earth_acceleration, integrate, pivot_velocity
 from pipeline.io import read_imu
 from pipeline.orientation import estimate_orientation, gyro_bias
 from pipeline.params import LegParams
-from pipeline.process import pivot_vector, process_leg
+from pipeline.process import pivot_vector, process_leg, stance_signals
 from pipeline.stance import detect_stance, detect_still
+from pipeline.strides import swing_interior
 from pipeline.types import LegRecording
 
 jax = pytest.importorskip("jax")
@@ -70,7 +72,10 @@ REAL_CASES = [
     "gaitmap healthy right",
     "gaitmap ms left",
 ]
-CASES = SIM_CASES + REAL_CASES
+#: A leg whose swing holds stance runs at its threshold (paper seed 110, S01 right, T06
+#: at 0.87 m/s^2: two runs in the last 0.2 s of a swing, which the runtime drops).
+SWING_CASE = "sim shank seed 110 S01 right T06 at 0.87"
+CASES = SIM_CASES + [SWING_CASE] + REAL_CASES
 
 SIM_BUFFER = 6144  # samples: the longest simulated leg (4997) rounded up
 REAL_BUFFER = 17408  # samples: the longest real case (NGIMU loop, 16578) rounded up
@@ -105,14 +110,23 @@ def _real(name: str):
 
 
 def _sim_cases():
+    """Name -> (recording, rate, settings) of the simulated cases."""
     from pipeline.sim import simulate_study
 
     out = {}
     for mount in ("shank", "foot"):
         sim = simulate_study("paper", seed=0, mount=mount, n_trials=1)
+        zupt = "pivot" if mount == "shank" else "plain"
         for t in sim.study.trials:
             for side in ("left", "right"):
-                out[f"sim {mount} {t.subject} {side}"] = (t.leg(side), 256.0)
+                out[f"sim {mount} {t.subject} {side}"] = (t.leg(side), 256.0, LegParams(zupt=zupt))
+    sim = simulate_study("paper", seed=110, mount="shank", n_trials=6)
+    (t,) = [t for t in sim.study.trials if t.subject == "S01" and t.trial == "T06"]
+    out[SWING_CASE] = (
+        t.leg("right"),
+        256.0,
+        LegParams(zupt="pivot", stationary_threshold_m_s2=0.87),
+    )
     return out
 
 
@@ -131,6 +145,7 @@ def _twin_stages(data, values: LegValues, temperature_m_s2, s):
         temperature_m_s2=temperature_m_s2,
         **rate_gate(data, temperature_m_s2, s),
     )
+    w = jnp.where(data.swing, 0.0, w)
     q, oinfo = orientation.estimate_orientation(
         data.acc_m_s2,
         data.gyr_rad_s,
@@ -194,6 +209,18 @@ def _runtime_stages(rec: LegRecording, fs: float, p: LegParams):
         gyr_threshold_rad_s=p.stationary_gyr_rad_s,
         gyr_bias_rad_s=gyro_bias(gyr, still),
     )
+    # stance runs inside a swing are no zero-velocity periods
+    ic = initial_contacts(
+        jerkage(acc, fs),
+        mask,
+        fs,
+        min_interval_s=p.ic_min_interval_s,
+        rel_height=p.ic_rel_height,
+        search_s=p.ic_search_s,
+    )
+    swing = swing_interior(ic, mask, fs, search_s=p.ic_search_s)
+    np.testing.assert_array_equal(swing, res.swing)
+    mask = mask & ~swing
     np.testing.assert_array_equal(mask, res.stance)
     q, oinfo = estimate_orientation(
         acc,
@@ -233,10 +260,10 @@ class _Table:
         sims = _sim_cases()
         self.cases = {}  # name -> (recording, rate, params)
         for name in CASES:
-            rec_fs = sims.get(name) or _real(name)
-            if rec_fs is not None:
-                zupt = "pivot" if name.startswith("sim shank") else "plain"
-                self.cases[name] = (*rec_fs, LegParams(zupt=zupt))
+            if name in sims:
+                self.cases[name] = sims[name]
+            elif (rec_fs := _real(name)) is not None:
+                self.cases[name] = (*rec_fs, LegParams(zupt="plain"))
         self.runtime = {name: _runtime_stages(*c) for name, c in self.cases.items()}
         self.batches = {}
         for zupt, buffer in (("pivot", SIM_BUFFER), ("plain", REAL_BUFFER)):
@@ -334,6 +361,15 @@ def test_twin_equals_runtime(table, stage, case):
             np.abs(s_tw.speed_m_s[:k][has] - s_rt.speed_m_s[has]).max(initial=0) <= TOL["strides"]
         )
         assert not s_tw.mask[k:].any() and s_tw.mask[:k].all()
+
+
+def test_the_table_holds_a_swing_with_stance_runs(table):
+    """The swing case is what it is named for: the runtime drops stance runs inside a
+    swing there (and the table above holds the twin to it)."""
+    rec, rate, p = table.cases[SWING_CASE]
+    raw = stance_signals(rec.acc_m_s2, rec.gyr_rad_s, rate, p)[0]
+    res = process_leg(rec.acc_m_s2, rec.gyr_rad_s, rate, p)
+    assert (raw & res.swing).sum() >= 5 and not (res.stance & res.swing).any()
 
 
 def test_the_table_catches_a_scale_error_of_2e_5(table):

@@ -297,6 +297,55 @@ def test_swing_edges_in_closed_form():
     assert np.isinf(swing_edges(m2, None, None, m2 < 0.5, s, e, 100.0)).all()
 
 
+def test_swing_interior_in_closed_form():
+    from pipeline.strides import swing_interior
+
+    fs = 100.0  # 5 samples: the 50 ms separation
+    st = np.zeros(700, dtype=bool)
+    # stride 1: its stance, a fragment after a 30 ms break, a run in its swing, a
+    # fragment 20 ms before the next stance; then plain strides
+    for a, b in ((100, 130), (133, 140), (180, 183), (195, 198), (200, 230)):
+        st[a:b] = True
+    for a in (300, 400, 500, 600):
+        st[a : a + 30] = True
+    ic = np.array([98, 198, 298, 398, 498, 598])
+    inside = swing_interior(ic, st, fs, search_s=0.35)
+    expect = np.zeros(700, dtype=bool)
+    expect[145:190] = True  # after the fragment + 5, up to the fragment before - 5
+    for a in (235, 335, 435, 535):
+        expect[a : a + 60] = True
+    np.testing.assert_array_equal(inside, expect)
+    # a contact without a stance of its own (none within search_s after it) and a stride
+    # with a contact missed (over 1.6 times the median) have no inside
+    late = swing_interior(np.array([98, 198, 298, 398, 498, 660]), st, fs, search_s=0.35)
+    assert late[435:495].all() and not late[500:].any()
+    missed = swing_interior(np.array([98, 198, 298, 498, 598]), st, fs, search_s=0.35)
+    assert missed[235:295].all() and not missed[300:500].any() and missed[535:595].all()
+
+
+def test_a_stance_run_late_in_a_swing_does_not_stop_the_leg():
+    """Paper seed 110, S01 right, T06 at 0.87 m/s^2: two stance runs of 15 and 19 ms
+    in the last 0.2 s of a swing made that stride 0.26 m of a walk of 0.82-0.99 m
+    strides; they are no zero-velocity periods now."""
+    from pipeline.mounts import mount_params
+    from pipeline.params import LegParams
+    from pipeline.process import process_leg, stance_signals
+    from pipeline.sim import simulate_study
+
+    sim = simulate_study("paper", seed=110, mount="shank", n_trials=6)
+    (t,) = [t for t in sim.study.trials if t.subject == "S01" and t.trial == "T06"]
+    leg = t.leg("right")
+    p = mount_params("shank", LegParams()).replace(stationary_threshold_m_s2=0.87)
+    res = process_leg(leg.acc_m_s2, leg.gyr_rad_s, 256.0, p)
+    raw = stance_signals(leg.acc_m_s2, leg.gyr_rad_s, 256.0, p)[0]
+    dropped = runs(raw & res.swing)
+    assert dropped.shape[0] == 2
+    k = int(np.searchsorted(res.strides.i_end, dropped[0, 0]))
+    length = res.strides.length_m
+    others = np.delete(length, k)
+    assert abs(length[k] / np.median(others) - 1.0) < 0.05, length
+
+
 def test_the_safe_threshold_keeps_a_margin_from_the_swing_edges():
     from calib.calibrate.rounds import safe_threshold
 
