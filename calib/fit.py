@@ -338,13 +338,18 @@ def convergence(solver_ok: bool, gain: float) -> tuple[bool, str]:
         )
     return False, (
         f"did not converge: a Gauss-Newton step from the result would still lower the cost "
-        f"by {gain:.2%} (converged means under {CONVERGED_GAIN:.0e} of it)"
+        f"by {gain:.3g} of it ({gain:.3%}; converged means under {CONVERGED_GAIN:.0e})"
     )
 
 
 #: Fractions of the Gauss-Newton step tried from a result that has not converged by the
 #: linear prediction (:func:`_try_the_step`).
 STEP_FRACTIONS = (1.0, 0.5, 0.25, 0.125)
+
+
+#: Gauss-Newton steps :func:`_try_the_step` takes at most, each from the point the last
+#: one reached.
+STEP_TRIES = 5
 
 
 def _try_the_step(value, jacobian, args, u, r, J, free, gain, msg):
@@ -356,13 +361,25 @@ def _try_the_step(value, jacobian, args, u, r, J, free, gain, msg):
     whole samples), so a step the quadratic predicts to gain may gain nothing: where no
     fraction lowers the cost by more than :data:`CONVERGED_GAIN` of it, no step from the
     result does, and the fit has converged (said so, with both figures). Else the best
-    point along the step is taken and judged there (the caller goes on from it).
+    point along the step is taken and judged there: converged where the prediction there
+    is under :data:`CONVERGED_GAIN`, else its own step is tried, up to
+    :data:`STEP_TRIES` steps (paper seed 101, a fold: one step left a prediction of
+    1.05e-4 that was never tried, and the fit was called unconverged).
     Returns ``(converged, message, u, r, J, gain)``, ``gain`` the linear prediction at
     the point returned."""
+    for _ in range(STEP_TRIES):
+        done, msg, u, r, J, gain, moved = _one_step(value, jacobian, args, u, r, J, free, gain, msg)
+        if done or not moved:
+            break
+    return done, msg, u, r, J, gain
+
+
+def _one_step(value, jacobian, args, u, r, J, free, gain, msg):
+    """One try of :func:`_try_the_step`: ``(converged, message, u, r, J, gain, moved)``."""
     cost = float(0.5 * r @ r)
     rr, _, col, U, sv, Vt = _live_svd(r, J)
     if not (np.isfinite(cost) and cost > 0 and sv.size and sv.max() > 0):
-        return False, msg, u, r, J, gain
+        return False, msg, u, r, J, gain, False
     keep = sv > 1e-6 * sv.max()
     step_n = -(Vt[keep].T @ ((U[:, keep].T @ rr) / sv[keep]))
     step = np.zeros(len(free))
@@ -386,11 +403,12 @@ def _try_the_step(value, jacobian, args, u, r, J, free, gain, msg):
             r,
             J,
             gain,
+            False,
         )
     r_new = np.asarray(value(best_u, args))
     J_new = np.asarray(jacobian(best_u, args))[:, free]
     gain_new = gauss_newton_gain(J_new, r_new)
-    return (*convergence(False, gain_new), best_u, r_new, J_new, gain_new)
+    return (*convergence(False, gain_new), best_u, r_new, J_new, gain_new, True)
 
 
 def gauss_newton_gain(J: np.ndarray, r: np.ndarray) -> float:

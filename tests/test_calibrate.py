@@ -592,12 +592,14 @@ def test_a_fit_that_does_not_converge_writes_nothing(sim, mocap_fit, tmp_path, c
     with the gain it left, from the API and the command line (exit 2, no file); the
     fixture's full fit passes the same test."""
     import calib.calibrate.rounds as R
+    import calib.fit as F
     from calib.fit import CONVERGED_GAIN, solve
     from pipeline.sim import write_sim_study
 
     monkeypatch.setattr(
         R, "solve", lambda problem, **kw: solve(problem, max_steps=1, max_continue=0, **kw)
     )
+    monkeypatch.setattr(F, "STEP_TRIES", 1)  # one Gauss-Newton step after the solver
     with pytest.raises(FitError, match="did not converge: a Gauss-Newton step"):
         calibrate(sim[1], CalibrationSpec({"mocap": 1.0}, temperatures=(0.005,)))
     manifest = write_sim_study(sim[0], tmp_path / "study")
@@ -1044,7 +1046,7 @@ def test_thresholds_at_a_bound_are_held_together_and_a_physical_value_first():
 
 
 @pytest.mark.slow
-def test_a_solve_that_has_not_converged_goes_on_at_the_hardest_temperature(sim):
+def test_a_solve_that_has_not_converged_goes_on_at_the_hardest_temperature(sim, monkeypatch):
     """From the start, three solver steps per run at the hardest temperature (a fresh
     run's first step only sets up its trust region, so one step per run never moves):
     without continuing it stops far from the minimum (not converged); continuing from where
@@ -1052,11 +1054,14 @@ def test_a_solve_that_has_not_converged_goes_on_at_the_hardest_temperature(sim):
     not compared: the run without continuing also takes the Gauss-Newton step itself at
     its end, and on the hard-limit residual, which is not smooth, that linear prediction
     need not fall as the cost does: 7.0e-4 there against 7.8e-4 after 30 runs at a lower
-    cost.)"""
+    cost.) One Gauss-Newton step after each run, not :data:`calib.fit.STEP_TRIES`: five
+    would take this start to convergence on their own."""
+    import calib.fit as F
     from calib.calibrate.params import resolve_settings
     from calib.calibrate.structure import initial_problem
     from calib.fit import solve
 
+    monkeypatch.setattr(F, "STEP_TRIES", 1)
     spec = resolve_settings(CalibrationSpec({"mocap": 1.0}), sim[1].trials)
     problem = initial_problem(sim[1].trials, spec).problem
     kw = {"temperatures": (0.005,), "threshold_starts": (1.0,), "max_steps": 3}
