@@ -433,16 +433,27 @@ def _bout_pivot(p: LegParams, acc, q, a_e, gyr_c, stance, fs, init_rest):
     return r, ""
 
 
-def _process_bout(acc, gyr, stance, still, bias, fs, p: LegParams, ic_feature: str):
-    feat = jerkage(acc, fs) if ic_feature == "jerkage" else acc_magnitude_feature(acc, fs)
+def contacts_of(acc_m_s2, stance, fs_hz: float, p: LegParams, ic_feature: str = "jerkage"):
+    """``(feature, contacts)`` of one bout: the contact feature and the initial contacts
+    found on it (:func:`pipeline.events.initial_contacts`) from the stance detector's
+    runs, with the settings of ``p``."""
+    if ic_feature == "jerkage":
+        feat = jerkage(acc_m_s2, fs_hz)
+    else:
+        feat = acc_magnitude_feature(acc_m_s2, fs_hz)
     ic = initial_contacts(
         feat,
         stance,
-        fs,
+        fs_hz,
         min_interval_s=p.ic_min_interval_s,
         rel_height=p.ic_rel_height,
         search_s=p.ic_search_s,
     )
+    return feat, ic
+
+
+def _process_bout(acc, gyr, stance, still, bias, fs, p: LegParams, ic_feature: str):
+    feat, ic = contacts_of(acc, stance, fs, p, ic_feature)
     swing = swing_interior(ic, stance, fs, search_s=p.ic_search_s)
     stance = stance & ~swing
     q, info = estimate_orientation(

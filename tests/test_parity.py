@@ -27,12 +27,11 @@ import numpy as np
 import pytest
 from conftest import SHARED_DATA
 
-from pipeline.events import initial_contacts, jerkage
 from pipeline.integration import earth_acceleration, integrate, pivot_velocity
 from pipeline.io import read_imu
 from pipeline.orientation import estimate_orientation, gyro_bias
 from pipeline.params import LegParams
-from pipeline.process import pivot_vector, process_leg, stance_signals
+from pipeline.process import contacts_of, pivot_vector, process_leg, stance_signals
 from pipeline.stance import detect_stance, detect_still
 from pipeline.strides import swing_interior
 from pipeline.types import LegRecording
@@ -210,14 +209,7 @@ def _runtime_stages(rec: LegRecording, fs: float, p: LegParams):
         gyr_bias_rad_s=gyro_bias(gyr, still),
     )
     # stance runs inside a swing are no zero-velocity periods
-    ic = initial_contacts(
-        jerkage(acc, fs),
-        mask,
-        fs,
-        min_interval_s=p.ic_min_interval_s,
-        rel_height=p.ic_rel_height,
-        search_s=p.ic_search_s,
-    )
+    _, ic = contacts_of(acc, mask, fs, p)
     swing = swing_interior(ic, mask, fs, search_s=p.ic_search_s)
     np.testing.assert_array_equal(swing, res.swing)
     mask = mask & ~swing
