@@ -126,7 +126,7 @@ def test_an_objective_without_a_calibration_is_named_in_the_report(tmp_path, cap
 
 
 def test_a_bias_removed_with_a_slightly_wider_sd_is_not_called_noise():
-    """The demo's own figures (paper seed 0, test trials): the left bias -13.6 -> -3.6 mm
+    """Figures of an earlier demo (paper seed 0, test trials): the left bias -13.6 -> -3.6 mm
     with the SD 11.4 -> 12.0 mm is a smaller RMS error, not a change to explain; the right
     bias -7.1 -> +15.3 mm is."""
     from calib.commands.demo import _grew
