@@ -200,6 +200,14 @@ def _run_after(r: np.ndarray, i: np.ndarray) -> np.ndarray:
     return np.searchsorted(r[:, 1], i, side="right")
 
 
+def _own_runs(r: np.ndarray, ic: np.ndarray, fs_hz: float, search_s: float):
+    """Per contact, the index into the stance runs ``r`` (non-empty) of its own stance, the
+    run holding it or beginning within ``search_s`` after it, and whether it has one."""
+    k = _run_after(r, ic)
+    kk = np.minimum(k, r.shape[0] - 1)
+    return kk, (k < r.shape[0]) & (r[kk, 0] <= ic + int(round(search_s * fs_hz)))
+
+
 def stride_points(
     contacts: np.ndarray,
     stance: np.ndarray,
@@ -224,10 +232,8 @@ def stride_points(
     r = _stance_runs(stance)
     if not r.shape[0]:
         return ic.copy()
-    k = _run_after(r, ic)
-    kk = np.minimum(k, r.shape[0] - 1)
+    kk, has = _own_runs(r, ic, fs_hz, search_s)
     s, e = r[kk, 0], r[kk, 1]
-    has = (k < r.shape[0]) & (s <= ic + int(round(search_s * fs_hz)))
     cap = max(1, int(round(STANCE_POINT_MAX_S * fs_hz)))
     mid = s + np.minimum((e - 1 - s) // 2, cap)
     return np.where(has, np.maximum(ic, mid), ic).astype(np.int64)
@@ -263,9 +269,7 @@ def swing_interior(
     r = _stance_runs(st)
     if ic.size < 2 or not r.shape[0]:
         return out
-    k = _run_after(r, ic)
-    kk = np.minimum(k, r.shape[0] - 1)
-    own = (k < r.shape[0]) & (r[kk, 0] <= ic + int(round(search_s * fs_hz)))
+    kk, own = _own_runs(r, ic, fs_hz, search_s)
     dur = np.diff(ic)
     normal = dur <= LONG_FACTOR * np.median(dur)
     sep = max(1, int(round(SWING_EDGE_SEP_S * fs_hz)))
