@@ -53,6 +53,7 @@ __all__ = [
     "start_quaternion",
     "mahony",
     "estimate_orientation",
+    "run_attitudes",
     "OrientationInfo",
 ]
 
@@ -151,6 +152,27 @@ def _rate_back(q0, gyr, dt):
 
 
 @numba.njit(cache=True)
+def _run_attitudes(gyr, start, dt):
+    """``(n, 4)`` attitude of each sample relative to the last sample where ``start`` is
+    True (the rate integrated forwards from the identity there, no correction): rotating
+    a vector of sample ``k``'s frame by it gives it in that start sample's frame."""
+    n = gyr.shape[0]
+    out = np.empty((n, 4))
+    w, x, y, z = 1.0, 0.0, 0.0, 0.0
+    for t in range(n):
+        if start[t]:
+            w, x, y, z = 1.0, 0.0, 0.0, 0.0
+        out[t, 0] = w
+        out[t, 1] = x
+        out[t, 2] = y
+        out[t, 3] = z
+        w, x, y, z = _mahony_step(
+            w, x, y, z, gyr[t, 0], gyr[t, 1], gyr[t, 2], 0.0, 0.0, 0.0, 0.0, dt
+        )
+    return out
+
+
+@numba.njit(cache=True)
 def _mahony_run(gyr, acc, stance, dt, kp_stance, kp_motion, q0):
     n = gyr.shape[0]
     out = np.empty((n, 4))
@@ -165,6 +187,19 @@ def _mahony_run(gyr, acc, stance, dt, kp_stance, kp_motion, q0):
         out[t, 2] = y
         out[t, 3] = z
     return out
+
+
+def run_attitudes(gyr_rad_s: np.ndarray, start: np.ndarray, fs_hz: float) -> np.ndarray:
+    """``(n, 4)`` scalar-first attitude of each sample relative to the last sample where
+    ``start`` is True, from the rate alone (identity at each start, then the Euler step of
+    :func:`mahony` without correction): :func:`pipeline.quaternion.rotate` with it takes a
+    vector of sample ``k``'s frame into that start sample's frame. Before the first start
+    the reference is sample 0."""
+    return _run_attitudes(
+        np.ascontiguousarray(gyr_rad_s, dtype=np.float64),
+        np.ascontiguousarray(start, dtype=np.bool_),
+        1.0 / fs_hz,
+    )
 
 
 def initial_quaternion(

@@ -18,9 +18,9 @@ from .constants import DEG2RAD, STANDARD_GRAVITY_M_S2
 from .errors import InputError
 from .events import acc_magnitude_feature, initial_contacts, jerkage
 from .integration import earth_acceleration, integrate, pivot_velocity, yaw_rate
-from .orientation import estimate_orientation, gyro_bias
+from .orientation import estimate_orientation, gyro_bias, run_attitudes
 from .params import DEFAULTS, LegParams
-from .quaternion import conjugate, rotate
+from .quaternion import rotate
 from .stance import detect_stance, detect_still, runs
 from .strides import TURN_DEG, Strides, extract_strides, stride_points, swing_interior
 
@@ -339,29 +339,34 @@ def _savgol_kernels(window: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def estimate_pivot_vector(
-    q: np.ndarray,
-    a_earth_m_s2: np.ndarray,
+    acc_m_s2: np.ndarray,
     gyr_rad_s: np.ndarray,
     stance: np.ndarray,
     fs_hz: float,
 ) -> tuple[np.ndarray | None, int]:
     """The ankle-to-sensor vector (sensor frame, m) from the bout's own stance samples.
 
-    In stance the shank turns about the ankle, so the sensor's specific force minus
-    gravity is ``alpha x r + omega x (omega x r)``: with gravity taken out by the AHRS
-    orientation ``q`` (``a_earth_m_s2`` rotated back into the sensor frame), ``omega``
-    the bias-corrected rate and ``alpha`` its derivative (both Savitzky-Golay, ~70 ms,
-    quadratic), ``r`` is the least-squares solution over the stance samples turning
-    faster than :data:`PIVOT_MIN_RATE_RAD_S` (minimum norm along the directions the
-    turning does not excite, :data:`PIVOT_RCOND`), trimmed (refitted on the best-explained
-    80 %, three times; four 3x3 normal-equation solves per bout). Where a solution is
-    longer than :data:`PIVOT_RADIUS_RANGE_M` allows, its least-excited direction is left
-    at 0 too (the next-smaller minimum-norm solution): on the simulated paretic shank
-    (paper preset, seed 107, S01 right) that direction's singular value is 0.09-0.11 of
-    the largest from trial to trial, and where it passed the 0.1 cut it carried the
-    vector to 0.6-0.7 m, so the estimate was thrown away for the fixed 0.28 m and the
-    trial read +5 % instead of -1 %. Returns
-    ``(r, samples used)``; ``r`` is ``None`` where fewer than :data:`PIVOT_MIN_SAMPLES` samples qualify.
+    In stance the shank turns about the ankle, so the sensor's specific force is
+    ``alpha x r + omega x (omega x r) + g_s``, ``omega`` the bias-corrected rate and
+    ``alpha`` its derivative (both Savitzky-Golay, ~70 ms, quadratic), ``g_s`` gravity in
+    the sensor frame. Gravity is not taken from the AHRS: within each stance run the
+    rate alone carries every sample into the frame of the run's first sample
+    (:func:`pipeline.orientation.run_attitudes`), where gravity is one unknown constant
+    per run, removed with the run's mean. On the simulated shank (paper preset, noise
+    and device errors off) the AHRS's gravity left a tilt error that follows the
+    turning (its stance gain pulls towards the specific force, ``alpha x r`` and all),
+    and the estimate came out 1-2 cm short (0.293-0.303 m for 0.31 m, 0.221-0.223 m for
+    0.24 m); the simulator's true gravity gave 0.317 and 0.240 m.
+
+    ``r`` is the least-squares solution over the stance samples turning faster than
+    :data:`PIVOT_MIN_RATE_RAD_S` (minimum norm along the directions the turning does not
+    excite, :data:`PIVOT_RCOND`), trimmed (refitted on the best-explained 80 %, three
+    times). Where a solution is longer than :data:`PIVOT_RADIUS_RANGE_M` allows, its
+    least-excited direction is left at 0 too (the next-smaller minimum-norm solution):
+    on the simulated paretic shank (paper preset, seed 107, S01 right) that direction's
+    singular value is 0.09-0.11 of the largest from trial to trial, and where it passed
+    the 0.1 cut it carried the vector to 0.6-0.7 m. Returns ``(r, samples used)``; ``r``
+    is ``None`` where fewer than :data:`PIVOT_MIN_SAMPLES` samples qualify.
     """
     from scipy.ndimage import convolve1d
 
@@ -374,23 +379,34 @@ def estimate_pivot_vector(
     rows = np.flatnonzero(stance & (np.einsum("ni,ni->n", w, w) > PIVOT_MIN_RATE_RAD_S**2))
     if rows.size < PIVOT_MIN_SAMPLES:
         return None, int(rows.size)
+    # each stance run in the frame of its first sample
+    starts = np.zeros(gyr.shape[0], dtype=bool)
+    starts[runs(stance)[:, 0]] = True
+    run_of = (np.cumsum(starts) - 1)[rows]
+    q_run = run_attitudes(gyr, starts, fs_hz)[rows]
     w = w[rows]
     alpha = convolve1d(gyr, slope, axis=0, mode="nearest")[rows] * fs_hz
-    lin = rotate(conjugate(q[rows]), a_earth_m_s2[rows])
     cw = _cross(w)
     a = _cross(alpha) + cw @ cw
+    f = rotate(q_run, np.asarray(acc_m_s2, dtype=np.float64)[rows])
+    a = np.stack([rotate(q_run, np.ascontiguousarray(a[:, :, j])) for j in range(3)], axis=2)
     # trimmed least squares: the runtime's stance includes samples near heel strike and
     # push-off that do not turn about the ankle (impacts, heel and toe rockers); each
-    # pass refits on the samples explained best by the previous one. Normal equations,
-    # per-sample blocks summed; eigen-directions under PIVOT_RCOND (in singular values)
-    # of the largest are left at 0 (the minimum-norm solution).
-    ata = np.einsum("nji,njk->nik", a, a)
-    atb = np.einsum("nji,nj->ni", a, lin)
+    # pass refits on the samples explained best by the previous one, each run's mean
+    # (its gravity) taken over the samples kept. Eigen-directions under PIVOT_RCOND (in
+    # singular values) of the largest are left at 0 (the minimum-norm solution).
     keep = np.ones(rows.size)
     hi = PIVOT_RADIUS_RANGE_M[1]
+    first = np.flatnonzero(np.r_[True, run_of[1:] != run_of[:-1]])
+    seg = np.repeat(np.arange(first.size), np.diff(np.r_[first, rows.size]))
     for _ in range(PIVOT_TRIM_PASSES + 1):
-        lam, vec = np.linalg.eigh(np.tensordot(keep, ata, 1))  # ascending
-        proj = vec.T @ np.tensordot(keep, atb, 1)
+        n_kept = np.maximum(np.add.reduceat(keep, first), 1.0)
+        fc = f - (np.add.reduceat(keep[:, None] * f, first) / n_kept[:, None])[seg]
+        ac = a - (np.add.reduceat(keep[:, None, None] * a, first) / n_kept[:, None, None])[seg]
+        ata = np.einsum("n,nji,njk->ik", keep, ac, ac)
+        atb = np.einsum("n,nji,nj->i", keep, ac, fc)
+        lam, vec = np.linalg.eigh(ata)  # ascending
+        proj = vec.T @ atb
         ok = lam > (PIVOT_RCOND**2) * lam[-1]
         r = vec[:, ok] @ (proj[ok] / lam[ok])
         # a radius no shank has: the least-excited direction kept is the likeliest
@@ -399,7 +415,7 @@ def estimate_pivot_vector(
         while np.linalg.norm(r) > hi and ok.sum() > 1:
             ok[np.flatnonzero(ok)[0]] = False
             r = vec[:, ok] @ (proj[ok] / lam[ok])
-        res = np.sum((a @ r - lin) ** 2, axis=1)
+        res = np.sum((ac @ r - fc) ** 2, axis=1)
         keep = (res <= quantile_linear(res, PIVOT_TRIM_KEEP)).astype(np.float64)
     return r, int(rows.size)
 
@@ -409,12 +425,12 @@ def estimate_pivot_vector(
 PIVOT_ESTIMATE_USE = "vector"
 
 
-def _bout_pivot(p: LegParams, acc, q, a_e, gyr_c, stance, fs, init_rest):
+def _bout_pivot(p: LegParams, acc, gyr_c, stance, fs, init_rest):
     """The bout's pivot vector and a warning (or ``""``)."""
     fixed = pivot_vector(p, acc, init_rest)
     if p.pivot_radius_m is not None:
         return fixed, ""
-    r, used = estimate_pivot_vector(q, a_e, gyr_c, stance, fs)
+    r, used = estimate_pivot_vector(acc, gyr_c, stance, fs)
     lo, hi = PIVOT_RADIUS_RANGE_M
     default = f"the fixed {LegParams.pivot_radius_m:g} m is used"
     if r is None:
@@ -476,7 +492,7 @@ def _process_bout(acc, gyr, stance, still, bias, fs, p: LegParams, ic_feature: s
     warning = ""
     gyr_c = gyr - info.gyr_bias_rad_s
     if p.zupt == "pivot":
-        r_sensor, warning = _bout_pivot(p, acc, q, a_e, gyr_c, stance, fs, info.init_rest)
+        r_sensor, warning = _bout_pivot(p, acc, gyr_c, stance, fs, info.init_rest)
         vref = pivot_velocity(q, gyr_c, r_sensor)
     res = integrate(a_e, stance, fs, scale=p.scale, stance_velocity_m_s=vref)
     yaw = np.cumsum(yaw_rate(q, gyr_c)) / fs

@@ -10,14 +10,14 @@ from pipeline.constants import GRAVITY_M_S2
 from pipeline.mounts import describe_params, mount_params
 from pipeline.params import LegParams
 from pipeline.process import estimate_pivot_vector, quantile_linear
-from pipeline.quaternion import rotate
+from pipeline.quaternion import conjugate, rotate
 
 
 def _pivoting_body(r_body, fs=100.0, amp=0.4, f=1.0, periods=3, amp_y=None):
     """A rigid body turning about a fixed point (the origin), first about its x axis,
     then about its y axis (``theta = amp (1 - cos 2 pi f t)``, ``amp_y`` about y if
     given: at rest at the switch), with the sensor at ``r_body``. Returns ``q, a_earth
-    (gravity removed), gyr``."""
+    (gravity removed), gyr``; :func:`_specific_force` gives what the sensor reads."""
     t = np.arange(int(periods * fs / f)) / fs
     qs, ws, als = [], [], []
     for axis, a in ((np.array([1.0, 0, 0]), amp), (np.array([0, 1.0, 0]), amp_y or amp)):
@@ -32,12 +32,16 @@ def _pivoting_body(r_body, fs=100.0, amp=0.4, f=1.0, periods=3, amp_y=None):
     return q, rotate(q, a_body), w
 
 
+def _specific_force(q, a_e):
+    return rotate(conjugate(q), a_e + [0.0, 0.0, GRAVITY_M_S2])
+
+
 @pytest.mark.parametrize("r", [[0.0, 0.0, 0.28], [0.02, -0.03, 0.10], [0.05, 0.04, 0.45]])
 def test_estimate_recovers_a_known_pivot_vector(r):
     r = np.asarray(r)
     q, a_e, gyr = _pivoting_body(r)
     stance = np.ones(q.shape[0], dtype=bool)
-    est, used = estimate_pivot_vector(q, a_e, gyr, stance, 100.0)
+    est, used = estimate_pivot_vector(_specific_force(q, a_e), gyr, stance, 100.0)
     assert used > 100
     # within 1 % of |r| (the Savitzky-Golay derivative's bias at 1 Hz, 0.4 rad)
     assert np.linalg.norm(est - r) < 0.01 * np.linalg.norm(r)
@@ -54,33 +58,83 @@ def test_a_radius_no_shank_has_loses_its_least_excited_direction_not_the_estimat
     r = np.array([0.6, 0.0, 0.2])
     q, a_e, gyr = _pivoting_body(r, amp_y=0.4 / 4)
     stance = np.ones(q.shape[0], dtype=bool)
-    est, _ = estimate_pivot_vector(q, a_e, gyr, stance, 100.0)
+    est, _ = estimate_pivot_vector(_specific_force(q, a_e), gyr, stance, 100.0)
     lo, hi = PIVOT_RADIUS_RANGE_M
     assert lo <= np.linalg.norm(est) <= hi
     np.testing.assert_allclose(est, [0.0, 0.0, 0.2], atol=0.01)
     # in range, the same turning recovers the whole vector, x included
     r_in = np.array([0.3, 0.0, 0.2])
     q, a_e, gyr = _pivoting_body(r_in, amp_y=0.4 / 4)
-    est, _ = estimate_pivot_vector(q, a_e, gyr, stance, 100.0)
+    est, _ = estimate_pivot_vector(_specific_force(q, a_e), gyr, stance, 100.0)
     assert np.linalg.norm(est - r_in) < 0.01 * np.linalg.norm(r_in)
 
 
-def test_specific_force_path_matches_earth_acceleration():
-    # the runtime's own path: specific force -> AHRS orientation -> gravity removed
-    from pipeline.integration import earth_acceleration
-    from pipeline.quaternion import conjugate
+def test_gravity_comes_from_each_stance_run_not_from_an_orientation():
+    """The estimate needs no attitude: each stance run's gravity is its own unknown,
+    carried through the run by the rate. Three runs, each standing in its own tilt
+    (0, 0.3 and -0.2 rad about x) and turning by its own amplitude, give ``r``; with the
+    run frames left out (the rate not used to carry gravity) the same data give
+    (-0.006, 0.068, 0.463) m."""
+    from pipeline.quaternion import multiply
 
-    r = np.array([0.01, 0.02, 0.2])
-    q, a_e, gyr = _pivoting_body(r)
-    acc = rotate(conjugate(q), a_e + [0.0, 0.0, GRAVITY_M_S2])
-    est, _ = estimate_pivot_vector(q, earth_acceleration(q, acc), gyr, np.ones(len(q), bool), 100.0)
-    np.testing.assert_allclose(est, r, atol=2e-3)
+    r = np.array([0.01, 0.02, 0.25])
+    acc, gyr, stance = [], [], []
+    for tilt, amp in ((0.0, 0.4), (0.3, 0.2), (-0.2, 0.6)):
+        q, a_e, w = _pivoting_body(r, periods=2, amp=amp)
+        n = q.shape[0]
+        qt = np.tile([np.cos(tilt / 2), np.sin(tilt / 2), 0.0, 0.0], (n, 1))
+        acc.append(_specific_force(multiply(qt, q), rotate(qt, a_e)))
+        gyr.append(w)
+        stance.append(np.arange(n) < n - 10)
+    est, _ = estimate_pivot_vector(np.vstack(acc), np.vstack(gyr), np.concatenate(stance), 100.0)
+    assert np.linalg.norm(est - r) < 0.01 * np.linalg.norm(r)
+
+
+def test_the_simulated_shank_radius_does_not_come_out_short():
+    """Paper preset, seed 101, noise and device errors off: the estimate of every leg
+    within 3 % of the sensor's true distance from the ankle (the simulator's own
+    rockers and impacts leave +2.0 to +2.9 %). With gravity from the AHRS it came out
+    1-2 cm short, by 2-8 % and by different amounts on different wearers (0.293-0.303 m
+    for 0.31 m, 0.221-0.223 m for 0.24 m), which is a per-wearer stride bias of -1.6 to
+    +0.3 %."""
+    from pipeline.process import process_leg
+    from pipeline.sim import simulate_study
+
+    sim = simulate_study(
+        "paper", seed=101, mount="shank", n_trials=1, device_errors=False, noise=False
+    )
+    for st_ in sim.trials:
+        for side in ("left", "right"):
+            leg = st_.trial.leg(side)
+            true = np.linalg.norm(st_.truth.legs[side].model.sensor_offset_m)
+            res = process_leg(leg.acc_m_s2, leg.gyr_rad_s, 256.0, mount_params("shank"))
+            est = np.linalg.norm(res.pivot_r_m[0])
+            assert abs(est / true - 1) < 0.03, (st_.truth.subject, side, est, true)
+
+
+def test_the_estimated_radius_leaves_no_wearer_its_own_stride_bias():
+    """Paper preset, seed 101, two trials, device errors off, the shank defaults: the four
+    legs' mean stride errors within 0.75 % of each other and 1 % of 0 (measured: +0.21
+    to +0.57 %). A device's scale is shared by the wearers who wear it, so a bias of the
+    wearer's own is what calibration cannot take out: with gravity from the AHRS the
+    legs read -1.90 to +0.25 % (S01 left against S01 right: 2.2 %)."""
+    from pipeline.agreement import evaluate_study
+    from pipeline.mounts import MountSettings
+    from pipeline.sim import simulate_study
+
+    sim = simulate_study("paper", seed=101, mount="shank", n_trials=2, device_errors=False)
+    s = evaluate_study(sim.study, base=MountSettings(zupt="pivot")).strides
+    s = s[s["included"].astype(bool)]
+    eps = 100 * (s["length_m"] - s["ref_length_m"]) / s["ref_length_m"]
+    means = eps.groupby([s["subject"], s["side"]]).mean()
+    assert len(means) == 4
+    assert means.max() - means.min() < 0.75, means
+    assert means.abs().max() < 1.0, means
 
 
 def test_too_few_turning_samples_gives_none():
-    q = np.tile([1.0, 0, 0, 0], (200, 1))
     est, used = estimate_pivot_vector(
-        q, np.zeros((200, 3)), np.zeros((200, 3)), np.ones(200, bool), 100.0
+        np.zeros((200, 3)), np.zeros((200, 3)), np.ones(200, bool), 100.0
     )
     assert est is None and used == 0
 

@@ -56,8 +56,9 @@ def test_shank_session_and_python_example(tmp_path):
 
     # what the README says: the held-out check passed; each device's rate is fitted (the
     # right clock's 0.4 % found, within 3 SE of the truth) and so is its scale (the
-    # stride-length correction: one SE moves strides by under 0.5 %); the one threshold
-    # per wearer is kept at the mount's default, with the reason in the file
+    # stride-length correction: one SE moves strides by under 0.5 %); of the one
+    # threshold per wearer H01's is fitted and S01's is held a margin under its swing
+    # edge, with the reason in the file
     cal = json.loads((tmp_path / "cal.json").read_text())
     assert cal["provenance"]["holdout"]["status"] == "passed"
     truth = json.loads((tmp_path / "study" / "truth.json").read_text())
@@ -66,10 +67,11 @@ def test_shank_session_and_python_example(tmp_path):
         fs = entry["fs_effective_hz"]
         assert fs["se"] is not None and abs(fs["value"] - true_fs[dev]) < 3 * fs["se"], dev
         assert entry["scale"]["se"] is not None and entry["scale"]["value"] != 1.0, dev
-    for wearer in cal["wearers"].values():
-        for leg in wearer.values():
-            thr = leg["stationary_threshold_m_s2"]
-            assert thr["se"] is None and "not determined" in thr["reason"]
+    thr = {
+        w: leg["stationary_threshold_m_s2"] for w, v in cal["wearers"].items() for leg in v.values()
+    }
+    assert thr["H01"]["se"] is not None, thr["H01"]
+    assert thr["S01"]["se"] is None and "swing" in thr["S01"]["reason"], thr["S01"]
     assert (tmp_path / "eval-cal" / "agreement.csv").is_file()
     for name in ("trials.csv", "strides-cal.csv", "cal.json"):
         assert (tmp_path / name).is_file()
