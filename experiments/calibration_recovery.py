@@ -59,9 +59,21 @@ def _one_seed(job) -> list[dict]:
     return _fit_and_judge({"seed": seed, "unit": f"seed {seed}"}, sim.study, fs_true, zupt, t0)
 
 
+def _packed(trial) -> dict:
+    """A trial's fields in a form processes can pass (its mapping proxy is not picklable)."""
+    import dataclasses
+
+    fields = {f.name: getattr(trial, f.name) for f in dataclasses.fields(trial)}
+    fields["mocap_links"] = dict(fields["mocap_links"])
+    return fields
+
+
 def _one_subject(job) -> list[dict]:
     """The mocap fit of one cohort subject (its own trials and bracelet pair)."""
-    seed, subject, study, fs_true, zupt = job
+    from pipeline.types import Study, Trial
+
+    seed, subject, trials, fs_true, zupt = job
+    study = Study(tuple(Trial(**f) for f in trials))
     return _fit_and_judge(
         {"seed": seed, "unit": subject}, study, fs_true, zupt, time.perf_counter()
     )
@@ -159,7 +171,6 @@ def _many(args, zupt: str) -> None:
     t0 = time.perf_counter()
     if args.preset == "cohort":
         from pipeline.sim import simulate_study
-        from pipeline.types import Study
 
         sim = simulate_study(
             "cohort",
@@ -175,7 +186,7 @@ def _many(args, zupt: str) -> None:
             (
                 args.seed,
                 s,
-                Study(tuple(t for t in sim.study.trials if t.subject == s)),
+                [_packed(t) for t in sim.study.trials if t.subject == s],
                 fs_true,
                 zupt,
             )

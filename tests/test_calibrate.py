@@ -477,9 +477,9 @@ def test_shank_fit_with_a_pivot_radius_centres_every_wearer_leg(tmp_path):
     radius is fitted, which leaves every wearer leg's mean stride error on the fitted
     trials within 0.25 % (with the radius held at its setting the same fit leaves up to
     0.43 %, measured); the file carries the radius and the runtime reproduces the fit.
-    With one trial per wearer the radius is not determined in stride terms, so
-    :func:`calibrate` would hold it at its prior (checked without a second fit). Nor is
-    every threshold: since stance runs inside a swing are no zero-velocity periods, S01's
+    With one trial per wearer one SE of the radius moves strides by more than the export
+    tolerance, but the fit rejects its prior, so :func:`calibrate` exports it (checked
+    without a second fit). Nor is every threshold determined: since stance runs inside a swing are no zero-velocity periods, S01's
     left runs to its lower bound and is held at its default, as calibrate does."""
     import calib.calibrate.rounds as R
     from calib.calibrate.params import resolve_settings
@@ -493,17 +493,25 @@ def test_shank_fit_with_a_pivot_radius_centres_every_wearer_leg(tmp_path):
     spec = resolve_settings(CalibrationSpec({"mocap": 1.0}, base=pivot), s.study.trials)
     # the fit itself (calibrate's first fit, a threshold that runs to its bound held at
     # its default, before the export rule holds values back)
-    cal, _, _ = R._fit_holding_thresholds(initial_problem(s.study.trials, spec), spec)
+    cal, setup, _ = R._fit_holding_thresholds(initial_problem(s.study.trials, spec), spec)
     radii = {p.owner: i for i, p in enumerate(cal.params) if p.kind == "pivot_radius"}
     first, second = s.study.subjects[0], s.study.subjects[1]
     assert set(radii) == {first, second}
     assert cal.result.values[radii[first]] == pivot.pivot_radius_m
     assert np.isfinite(cal.result.se[radii[second]])
     # one trial per wearer: one SE of the radius (about 1 cm) moves the second wearer's
-    # strides by more than the export tolerance, so calibrate keeps it at its prior
+    # strides by more than the export tolerance; it is exported all the same, as the fit
+    # puts it 9 SE from its prior (0.211 +- 0.007 m against 0.28 m, measured); a prior
+    # the fit does not reject (here: the fitted value itself) would be kept
     effects = R.stride_effects(cal)
-    assert effects[radii[second]] > R.STRIDE_SE_TOL_PCT
-    assert "kept at its prior" in R._weak(cal, effects)[radii[second]]
+    k = radii[second]
+    assert effects[k] > R.STRIDE_SE_TOL_PCT
+    gap = abs(cal.result.values[k] - setup.priors[k]) / cal.result.se[k]
+    assert gap >= R.PRIOR_REJECTED_SE
+    assert k not in R._weak(cal, effects, setup.priors)
+    near = np.array(setup.priors, dtype=float)
+    near[k] = cal.result.values[k] + 0.5 * cal.result.se[k]
+    assert "kept at its prior" in R._weak(cal, effects, near)[k]
     problem = cal.result.problem
     t = problem.targets
     r = residual_vector(problem, np.zeros(int(problem.free.sum())), 1e-6)

@@ -80,6 +80,12 @@ class _AtBound(FitError):
 #: than that is not a calibration. (The issue suggested 0.25 %: then a scale needs an SE
 #: under 0.25 %, which the demo's two trials per leg, 14 strides, do not give: 0.31-0.36 %.)
 STRIDE_SE_TOL_PCT = 0.5
+#: ... unless the fit puts it at least this many standard errors from its prior: then the
+#: data reject the prior, and keeping it would leave the legs further off than the fitted
+#: value's own uncertainty (cohort preset, seed 31, C002 fitted on T01-T03: the scales
+#: came out 15 SE from 1, one SE moving strides by 0.56-0.57 %, and, kept at 1, left the
+#: held-out trials +9.7 % and -8.4 % off).
+PRIOR_REJECTED_SE = 3.0
 
 
 def calibrate(
@@ -154,7 +160,7 @@ def _calibrate(study, spec, *, n_buffer, n_contacts, n_legs) -> Calibrated:
         at = {i: cap for i, (cap, _) in edges.items()}
         weak = {i: why for i, (_, why) in edges.items()}
         if not weak:
-            weak = _weak(cal, stride_effects(cal))
+            weak = _weak(cal, stride_effects(cal), setup.priors)
             if not weak:
                 break
             weak = _first_to_hold(setup.problem.params, weak)
@@ -200,6 +206,20 @@ def _calibrate(study, spec, *, n_buffer, n_contacts, n_legs) -> Calibrated:
             f" error moves strides by more than {STRIDE_SE_TOL_PCT:g} %: kept at their priors;"
             " or a stance threshold fitted too close under where stance would take in part"
             " of a swing: held a margin under it)"
+        )
+    wide = []
+    for i, p in enumerate(cal.result.problem.params):
+        if p.free and effects[i] is not None and effects[i] > STRIDE_SE_TOL_PCT:
+            prior = float(setup.priors[i])
+            n_se = abs(float(cal.result.values[i]) - prior) / cal.result.se[i]
+            wide.append(
+                f"{p.name} (one SE moves strides by {effects[i]:.2g} %; {n_se:.0f} SE from"
+                f" its prior {prior:.6g})"
+            )
+    if wide:
+        notes.append(
+            f"exported although one SE moves strides by more than {STRIDE_SE_TOL_PCT:g} %, as"
+            f" the fit is {PRIOR_REJECTED_SE:g} SE or more from the prior: " + "; ".join(wide)
         )
     return replace(cal, notes=tuple(notes), stride_se_pct=effects)
 
@@ -485,8 +505,19 @@ def stride_effects(cal: Calibrated) -> tuple[float | None, ...]:
     return tuple(out)
 
 
-def _weak(cal: Calibrated, effects) -> dict[int, str]:
-    """Free values that are not exported as fitted, with the reason."""
+def _prior_rejected(cal: Calibrated, priors, i: int) -> bool:
+    """Whether value ``i``'s fit is :data:`PRIOR_REJECTED_SE` standard errors or more from
+    its prior."""
+    se = cal.result.se[i]
+    gap = abs(float(cal.result.values[i]) - float(priors[i]))
+    return bool(np.isfinite(se) and se > 0 and gap >= PRIOR_REJECTED_SE * se)
+
+
+def _weak(cal: Calibrated, effects, priors) -> dict[int, str]:
+    """Free values that are not exported as fitted, with the reason: those without a
+    standard error, and those whose standard error moves strides by more than
+    :data:`STRIDE_SE_TOL_PCT` unless the fit rejects their prior
+    (:data:`PRIOR_REJECTED_SE`)."""
     res = cal.result
     out = {}
     for i, p in enumerate(res.problem.params):
@@ -495,7 +526,11 @@ def _weak(cal: Calibrated, effects) -> dict[int, str]:
         se, reason = res.determined(i)
         if se is None:
             out[i] = (reason or "not determined") + "; kept at its prior"
-        elif effects[i] is not None and effects[i] > STRIDE_SE_TOL_PCT:
+        elif (
+            effects[i] is not None
+            and effects[i] > STRIDE_SE_TOL_PCT
+            and not _prior_rejected(cal, priors, i)
+        ):
             out[i] = (
                 f"not determined in stride terms: one standard error ({se:.3g}) moves the "
                 f"mean stride length by {effects[i]:.2g} % (over {STRIDE_SE_TOL_PCT:g} %);"
