@@ -397,8 +397,7 @@ def estimate_pivot_vector(
     # singular values) of the largest are left at 0 (the minimum-norm solution).
     keep = np.ones(rows.size)
     hi = PIVOT_RADIUS_RANGE_M[1]
-    first = np.flatnonzero(np.r_[True, run_of[1:] != run_of[:-1]])
-    seg = np.repeat(np.arange(first.size), np.diff(np.r_[first, rows.size]))
+    _, first, seg = np.unique(run_of, return_index=True, return_inverse=True)
     for _ in range(PIVOT_TRIM_PASSES + 1):
         n_kept = np.maximum(np.add.reduceat(keep, first), 1.0)
         fc = f - (np.add.reduceat(keep[:, None] * f, first) / n_kept[:, None])[seg]

@@ -84,7 +84,7 @@ STRIDE_SE_TOL_PCT = 0.5
 #: data reject the prior, and keeping it would leave the legs further off than the fitted
 #: value's own uncertainty (cohort preset, seed 31, C002 fitted on T01-T03: the scales
 #: came out 15 SE from 1, one SE moving strides by 0.56-0.57 %, and, kept at 1, left the
-#: held-out trials +9.7 % and -8.4 % off).
+#: trials the fit did not see, T04-T06, at +7.7 % and -7.6 %).
 PRIOR_REJECTED_SE = 3.0
 
 
@@ -210,11 +210,10 @@ def _calibrate(study, spec, *, n_buffer, n_contacts, n_legs) -> Calibrated:
     wide = []
     for i, p in enumerate(cal.result.problem.params):
         if p.free and effects[i] is not None and effects[i] > STRIDE_SE_TOL_PCT:
-            prior = float(setup.priors[i])
-            n_se = abs(float(cal.result.values[i]) - prior) / cal.result.se[i]
             wide.append(
-                f"{p.name} (one SE moves strides by {effects[i]:.2g} %; {n_se:.0f} SE from"
-                f" its prior {prior:.6g})"
+                f"{p.name} (one SE moves strides by {effects[i]:.2g} %;"
+                f" {_se_from_prior(cal, setup.priors, i):.0f} SE from its prior"
+                f" {float(setup.priors[i]):.6g})"
             )
     if wide:
         notes.append(
@@ -505,12 +504,18 @@ def stride_effects(cal: Calibrated) -> tuple[float | None, ...]:
     return tuple(out)
 
 
+def _se_from_prior(cal: Calibrated, priors, i: int) -> float:
+    """How many standard errors value ``i``'s fit is from its prior (NaN without an SE)."""
+    se = cal.result.se[i]
+    if not (np.isfinite(se) and se > 0):
+        return float("nan")
+    return abs(float(cal.result.values[i]) - float(priors[i])) / float(se)
+
+
 def _prior_rejected(cal: Calibrated, priors, i: int) -> bool:
     """Whether value ``i``'s fit is :data:`PRIOR_REJECTED_SE` standard errors or more from
     its prior."""
-    se = cal.result.se[i]
-    gap = abs(float(cal.result.values[i]) - float(priors[i]))
-    return bool(np.isfinite(se) and se > 0 and gap >= PRIOR_REJECTED_SE * se)
+    return bool(_se_from_prior(cal, priors, i) >= PRIOR_REJECTED_SE)
 
 
 def _weak(cal: Calibrated, effects, priors) -> dict[int, str]:
