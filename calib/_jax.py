@@ -82,6 +82,14 @@ def require_x64() -> None:
         )
 
 
+#: How many steps of the twin's sequential scans (the recurrences, the AHRS, the strapdown)
+#: XLA unrolls. Measured with ``python benchmarks/run.py twin`` (paper preset, 24 legs,
+#: one XLA thread, 2026-12-24): the Jacobian compiles in 3.9, 3.2, 4.9 and 6.1 s and runs
+#: in 113, 66, 73 and 93 ms at 1, 2, 4 and 8 steps; the demo's pair calibrates cold in
+#: 42, 39, 48 and 48 s (one run each; 8 steps was the earlier choice).
+SCAN_UNROLL = 2
+
+
 def _scan(alpha, u, reverse: bool):
     def step(y, au):
         a, x = au
@@ -89,7 +97,7 @@ def _scan(alpha, u, reverse: bool):
         return y, y
 
     _, y = jax.lax.scan(
-        step, jnp.zeros(u.shape[1:], u.dtype), (alpha, u), reverse=reverse, unroll=8
+        step, jnp.zeros(u.shape[1:], u.dtype), (alpha, u), reverse=reverse, unroll=SCAN_UNROLL
     )
     return y
 
@@ -117,8 +125,8 @@ def linear_recurrence(alpha: jnp.ndarray, u: jnp.ndarray, reverse: bool = False)
     ``alpha`` broadcasts against ``u`` along axis 0; ``reverse`` runs from the end,
     ``y[t] = alpha[t] * y[t+1] + u[t]``. The JVP is the same recurrence on the tangents
     (a custom rule, some two times faster than JAX's derivative of the scan, when
-    measured). A sequential scan, unrolled 8 steps, rather than a log-depth associative
-    one: the same numbers and, on a CPU, the same run time, but a compile several times
+    measured). A sequential scan, unrolled :data:`SCAN_UNROLL` steps, rather than a log-depth
+    associative one: the same numbers and, on a CPU, the same run time, but a compile several times
     shorter on long legs; a two-level (blocked) scan ran slower.
 
     Raises

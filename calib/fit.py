@@ -50,8 +50,10 @@ from .residual import (  # noqa: F401  (re-exported: the fit's residual and its 
     _residual_fn,
     _residual_jit,
     compiled,
+    jacobian_ahead,
     residual_args,
     residual_fn,
+    wait_jacobian,
 )
 
 __all__ = [
@@ -222,6 +224,8 @@ def solve(
     free = problem.free
     is_thr = np.array([p.kind == "threshold" for p in problem.params]) & free
     u_zero = jnp.zeros(len(problem.params))
+    # the Jacobian (standard errors, after the runs) compiles beside the solver
+    jacobian_ahead(residual, u_zero, residual_args(problem, temperatures[-1]))
     r0 = residual_vector(problem, u_zero, temperatures[-1], residual=residual)
     cost_before = float(0.5 * r0 @ r0)
     best = None
@@ -264,6 +268,7 @@ def solve(
             )
     args = residual_args(problem, temperatures[-1])
     value, jacobian = compiled(residual)
+    wait_jacobian(residual, args)
     r = np.asarray(value(u, args))
     J = np.asarray(jacobian(u, args))[:, free]  # the fixed values' columns are zero
     gain = gauss_newton_gain(J, r)

@@ -31,7 +31,7 @@ from jax.custom_derivatives import SymbolicZero
 
 from pipeline.constants import GRAVITY_M_S2
 
-from ._jax import jnp, linear_recurrence
+from ._jax import SCAN_UNROLL, jnp, linear_recurrence
 from .orientation import mahony_step
 
 __all__ = [
@@ -164,7 +164,7 @@ def _strapdown_scan(q0, gyr, acc, weight, dt, kp_stance, kp_motion, pivot_r):
         lambda cr, x: _strapdown_step(cr, x, dt, kp_stance, kp_motion, pivot_r),
         carry,
         (gyr, acc, weight, integrating),
-        unroll=8,
+        unroll=SCAN_UNROLL,
     )
     return out
 
@@ -204,7 +204,9 @@ def _strapdown_jvp(primals, tangents):
 
     zero = (jnp.zeros(3), jnp.zeros((), weight.dtype))
     carry = ((q0,) + zero, (dq0,) + zero)
-    _, (out, dout) = jax.lax.scan(step, carry, (gyr, acc, weight, dw, integrating), unroll=8)
+    _, (out, dout) = jax.lax.scan(
+        step, carry, (gyr, acc, weight, dw, integrating), unroll=SCAN_UNROLL
+    )
     return out, dout
 
 

@@ -17,7 +17,7 @@ from typing import NamedTuple
 
 import jax
 
-from ._jax import jnp
+from ._jax import SCAN_UNROLL, jnp
 
 __all__ = [
     "InitialRest",
@@ -108,7 +108,7 @@ def mahony(acc_m_s2, gyr_rad_s, fs_hz, stance, *, q_init, kp_stance, kp_motion):
         q = mahony_step(q, g, a, w * kp_stance + (1.0 - w) * kp_motion, dt)
         return q, q
 
-    _, qs = jax.lax.scan(step, q_init, (gyr_rad_s, acc_m_s2, stance), unroll=8)
+    _, qs = jax.lax.scan(step, q_init, (gyr_rad_s, acc_m_s2, stance), unroll=SCAN_UNROLL)
     return qs
 
 

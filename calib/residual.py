@@ -9,7 +9,9 @@ Kept apart from :mod:`calib.fit` so that the checks made at a fit's result
 from __future__ import annotations
 
 import functools
+import threading
 from collections.abc import Callable
+from concurrent.futures import Future
 
 import equinox as eqx
 import jax
@@ -42,6 +44,69 @@ def compiled(residual: Residual):
     per residual function (``filter_jit``: the settings in ``args`` are Python values,
     hence static)."""
     return eqx.filter_jit(residual), eqx.filter_jit(jax.jacfwd(residual))
+
+
+#: The background compiles started by :func:`jacobian_ahead`, by residual and the shapes of
+#: their arguments (a process compiles each once).
+_AHEAD: dict[tuple, Future] = {}
+_AHEAD_LOCK = threading.Lock()
+
+
+def _shape_key(residual: Residual, args) -> tuple:
+    leaves, tree = jax.tree_util.tree_flatten(args)
+    shapes = tuple(
+        (tuple(a.shape), str(a.dtype)) if hasattr(a, "shape") else ("static", a) for a in leaves
+    )
+    return residual, str(tree), shapes
+
+
+def in_background(fn: Callable, *args) -> Future:
+    """``fn(*args)`` in a daemon thread; the future holds its result or its exception.
+
+    For compiles that can run beside others: XLA compiles one function on one core, and
+    a cold fit's long compiles (the twin's stride lengths, the solver, the Jacobian) do
+    not depend on each other's results."""
+    fut: Future = Future()
+
+    def run():
+        try:
+            fut.set_result(fn(*args))
+        except BaseException as exc:  # handed to the thread that waits for it
+            fut.set_exception(exc)
+
+    threading.Thread(target=run, name="gaitcal-compile", daemon=True).start()
+    return fut
+
+
+def jacobian_ahead(residual: Residual, u, args) -> Future:
+    """Compile (by evaluating it once) ``residual``'s Jacobian at ``(u, args)`` in a
+    background thread (:func:`in_background`), once per residual and argument shapes;
+    the future is done when the compiled function is in the jit's cache.
+
+    The Jacobian is first needed after the solver's runs (for the standard errors); its
+    compile is one of the cold fit's long ones (13 s, beside the solver's 14 s and the
+    twin's 4-5 s, on the demo's pair on two cores): started with the fit, it runs beside
+    the solver's compile instead of after the runs. A failure is raised where the
+    Jacobian is waited for (:func:`wait_jacobian`)."""
+    key = _shape_key(residual, args)
+    with _AHEAD_LOCK:
+        fut = _AHEAD.get(key)
+        if fut is None:
+            _, jacobian = compiled(residual)
+
+            def evaluate() -> None:
+                jax.block_until_ready(jacobian(u, args))
+
+            fut = _AHEAD[key] = in_background(evaluate)
+    return fut
+
+
+def wait_jacobian(residual: Residual, args) -> None:
+    """Wait for a background compile of ``residual``'s Jacobian at these argument shapes
+    (:func:`jacobian_ahead`), if one was started; re-raises its failure."""
+    fut = _AHEAD.get(_shape_key(residual, args))
+    if fut is not None:
+        fut.result()
 
 
 def _args(problem: FitProblem, temperature: float):

@@ -1053,6 +1053,27 @@ def test_thresholds_at_a_bound_are_held_together_and_a_physical_value_first():
     assert e.value.more == ()
 
 
+def test_a_step_that_empties_a_leg_is_no_step():
+    """:func:`_empties_a_leg`: a rebuilt structure on which a leg that had trusted strides
+    has none is refused as a round's step (its cost lost that leg's residuals); a leg
+    that had none before, or one that keeps one, is no reason."""
+    from types import SimpleNamespace
+
+    import calib.calibrate.rounds as R
+
+    def pass_of(*legs):
+        return SimpleNamespace(
+            results=[SimpleNamespace(strides=SimpleNamespace(flags=f)) for f in legs]
+        )
+
+    before = pass_of(("", "turn", ""), ("no_stance", "edge"))
+    assert not R._empties_a_leg(before, pass_of(("", "", "turn"), ("edge",)), False)
+    assert not R._empties_a_leg(before, pass_of(("no_stance", "", "edge"), ("",)), False)
+    assert R._empties_a_leg(before, pass_of(("no_stance", "turn", "edge"), ("",)), False)
+    # with turns counted (calibrate --include-turns), a leg of turns is not empty
+    assert not R._empties_a_leg(before, pass_of(("no_stance", "turn", "edge"), ("",)), True)
+
+
 @pytest.mark.slow
 def test_a_solve_that_has_not_converged_goes_on_at_the_hardest_temperature(sim, monkeypatch):
     """From the start, three solver steps per run at the hardest temperature (a fresh

@@ -178,3 +178,50 @@ def test_the_cache_folder_follows_the_environment(monkeypatch, tmp_path):
     assert compilation_cache_dir() == tmp_path / "home" / "c"
     monkeypatch.setenv("GAITCAL_JAX_CACHE", "OFF")
     assert compilation_cache_dir() is None
+
+
+def test_a_jacobian_compiled_ahead_is_the_one_the_fit_then_calls():
+    """calib.residual.jacobian_ahead: the Jacobian compiles in a background thread, once
+    per residual and argument shapes; the fit's later call of it (at other values) does
+    no compile of its own; new shapes are a new compile; and a failure in the background
+    is raised where the fit waits for it (wait_jacobian)."""
+    from jax import monitoring
+
+    from calib.residual import compiled, jacobian_ahead, wait_jacobian
+
+    def residual(u, args):
+        (w,) = args
+        return jnp.sin(u) * w
+
+    args = (jnp.arange(1.0, 4.0),)
+    fut = jacobian_ahead(residual, jnp.zeros(3), args)
+    assert jacobian_ahead(residual, jnp.ones(3), args) is fut  # once per shapes
+    wait_jacobian(residual, args)
+    assert fut.done()
+    compiles = []
+    u = jnp.asarray(np.full(3, 0.5))  # made before listening: making it compiles too
+    wider = (jnp.arange(1.0, 5.0),)
+    u_wider = jnp.zeros(4)
+
+    def listen(name, *_a, **_k):
+        if "backend_compile" in name:
+            compiles.append(name)
+
+    monitoring.register_event_duration_secs_listener(listen)
+    try:
+        _, jacobian = compiled(residual)
+        J = np.asarray(jacobian(u, args))
+        assert not compiles, compiles
+        assert jacobian_ahead(residual, u_wider, wider) is not fut
+        wait_jacobian(residual, wider)
+        assert compiles  # the new shapes compiled (in the background)
+    finally:
+        monitoring.unregister_event_duration_listener(listen)
+    np.testing.assert_allclose(J, np.diag(np.cos(0.5) * np.arange(1.0, 4.0)), rtol=1e-12)
+
+    def broken(u, args):
+        raise ValueError("no residual here")
+
+    jacobian_ahead(broken, jnp.zeros(3), args)
+    with pytest.raises(ValueError, match="no residual here"):
+        wait_jacobian(broken, args)

@@ -139,7 +139,7 @@ def check_applies(
             (run_.trial, side)
             for run_ in runs
             for side, leg in run_.legs.items()
-            if not _trusted(leg.result.strides.flags, include_turns).any()
+            if not trusted_strides(leg.result.strides.flags, include_turns).any()
         ]
 
     try:
@@ -176,7 +176,9 @@ def check_applies(
     ]
 
 
-def _trusted(flags, include_turns: bool):
+def trusted_strides(flags, include_turns: bool):
+    """``(n,)`` bool: the strides whose length the runtime trusts (``turn`` too where
+    ``include_turns``)."""
     from pipeline.agreement.match import trusted_with_turns
     from pipeline.strides import length_trusted
 

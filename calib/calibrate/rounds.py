@@ -15,16 +15,20 @@ from pipeline.errors import FitError, InputError
 from pipeline.types import Study, Trial
 
 from .._bounded import logit_bounded, sigmoid_bounded
-from .._jax import enable_x64
+from .._jax import enable_x64, jnp
 from ..fit import (
     DEFAULT_TEMPERATURES,
     FALLBACK_TEMPERATURES,
     FitProblem,
     FitResult,
+    residual_args,
+    residual_fn,
     residual_vector,
     solve,
     with_init,
 )
+from ..residual import in_background, jacobian_ahead
+from .export import trusted_strides
 from .params import leg_inputs, resolve_settings
 from .spec import Calibrated, CalibrationSpec
 from .structure import (
@@ -574,7 +578,11 @@ def _fit_rounds(su: Setup, spec: CalibrationSpec, temps) -> Calibrated:
     legs, params, index = su.legs, su.params, su.index
     notes = list(su.notes)
     values, batch, problem, runs = su.values, su.batch, su.problem, su.runs
-    before = hard_lengths(batch, values, index, spec.length)
+    # the twin's lengths at the start (for the report) and the fit's Jacobian compile
+    # beside the residual's and the solver's (a cold process's first fit: some 35 s of
+    # compiles on the demo's pair, one core each)
+    before_ahead = in_background(hard_lengths, batch, values, index, spec.length)
+    jacobian_ahead(residual_fn, jnp.zeros(len(problem.params)), residual_args(problem, temps[-1]))
     result = None
     rounds = 0
     contacts_prev = np.asarray(batch.data.contacts)
@@ -611,6 +619,8 @@ def _fit_rounds(su: Setup, spec: CalibrationSpec, temps) -> Calibrated:
                 r_new = runtime_pass(legs, trial_values, index, spec)
             except InputError:
                 continue  # the runtime fails at these values
+            if _empties_a_leg(runs, r_new, spec.include_turns):
+                continue
             try:
                 b_new = build(legs, r_new, su.n_buffer, su.n_contacts, su.n_legs)
                 t_new = objective_targets(
@@ -692,7 +702,7 @@ def _fit_rounds(su: Setup, spec: CalibrationSpec, temps) -> Calibrated:
         tuple(legs),
         tuple(problem.params),
         lengths,
-        before,
+        before_ahead.result(),
         rounds,
         parity,
         tuple(notes),
@@ -715,6 +725,20 @@ def _final_convergence(result: FitResult) -> FitResult:
             f"objectives, or fit fewer values ({fewer})"
         )
     return result
+
+
+def _empties_a_leg(before, after, include_turns: bool) -> bool:
+    """Whether the runtime pass ``after`` leaves a leg without a stride whose length the
+    runtime trusts where the pass ``before`` had one. The cost on a structure rebuilt
+    there has lost that leg's residuals, so it is no measure of the step, and
+    :func:`~calib.calibrate.export.check_applies` would refuse the file (cohort preset,
+    seed 7, C025 with one threshold per wearer: 0.49 -> 0.29 m/s^2 left T02's left leg
+    no trusted stride, and the cost fell from 15.97 to 7.38 by the loss)."""
+    return any(
+        trusted_strides(b.strides.flags, include_turns).any()
+        and not trusted_strides(a.strides.flags, include_turns).any()
+        for b, a in zip(before.results, after.results, strict=True)
+    )
 
 
 def _cost(problem: FitProblem, temperature: float) -> float:
