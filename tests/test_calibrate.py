@@ -1101,3 +1101,41 @@ def test_a_solve_that_has_not_converged_goes_on_at_the_hardest_temperature(sim, 
     assert more.steps > few.steps and more.cost_after < few.cost_after
     runs = sum(line.startswith("continued at 0.005 m/s^2") for line in lines)
     assert 1 <= runs <= 30
+
+
+@pytest.mark.slow
+def test_values_held_after_a_round_are_fitted_again(sim, monkeypatch):
+    """A round that takes the thresholds back to their priors (the full step refused)
+    leaves the other values where the fit put them beside the moved thresholds: those
+    values are no fit. The next round fits them again with the thresholds held, and the
+    calibration carries that solve's values (cohort seed 7, C001, per leg: exported
+    unrefitted, its left leg read -22.8 mm after against -15.9 mm before; refitted
+    +0.8 mm)."""
+    import calib.calibrate.rounds as R
+
+    refused = []
+
+    def refuse_the_first_full_step(before, after, include_turns):
+        if not refused:
+            refused.append(True)
+            return True
+        return False
+
+    solves = []
+    real_solve = R.solve
+
+    def spy(problem, **kw):
+        res = real_solve(problem, **kw)
+        solves.append((np.array(problem.free), np.array(res.values)))
+        return res
+
+    monkeypatch.setattr(R, "_empties_a_leg", refuse_the_first_full_step)
+    monkeypatch.setattr(R, "solve", spy)
+    cal = calibrate(sim[1], CalibrationSpec({"mocap": 1.0}))
+    is_thr = np.array([p.kind == "threshold" for p in cal.params])
+    assert any("thresholds held at their priors" in n for n in cal.notes)
+    assert cal.rounds >= 2
+    free, values = solves[-1]
+    assert not free[is_thr].any() and free[~is_thr].any()  # refitted, thresholds held
+    np.testing.assert_array_equal(np.asarray(cal.result.values), values)
+    assert cal.result.converged

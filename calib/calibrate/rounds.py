@@ -573,6 +573,11 @@ def _fit_annealed(setup: Setup, spec: CalibrationSpec) -> Calibrated:
         return replace(cal, notes=(*cal.notes, note))
 
 
+#: Rounds beyond ``max_rounds`` for refitting after a round that accepted values no
+#: solve found (:func:`_fit_rounds`).
+EXTRA_ROUNDS = 3
+
+
 def _fit_rounds(su: Setup, spec: CalibrationSpec, temps) -> Calibrated:
     """The rounds from the first problem ``su`` over the annealing ``temps``."""
     legs, params, index = su.legs, su.params, su.index
@@ -588,7 +593,19 @@ def _fit_rounds(su: Setup, spec: CalibrationSpec, temps) -> Calibrated:
     contacts_prev = np.asarray(batch.data.contacts)
     cost_prev = _cost(problem, temps[-1])
     seg_prev = su.segmentation_errors
-    for rounds in range(1, spec.max_rounds + 1):
+    # A round that accepts anything but the full fit (the thresholds back at their
+    # priors, or a shortened step) leaves values that no solve found: the next round
+    # fits again from them (with the thresholds held, where they were). Such a round
+    # does not count against ``max_rounds``, up to :data:`EXTRA_ROUNDS` of them: cohort
+    # seed 7, C001, per leg: the thresholds went back to 0.49 m/s^2 with the scales of
+    # the fit at 0.08 and were exported unrefitted (left -15.9 -> -22.8 mm; +1.4 mm
+    # refitted).
+    refit = False
+    full_rounds = 0
+    cost_start, steps = None, 0  # the whole fit's: the first solve's start, every step
+    for rounds in range(1, spec.max_rounds + EXTRA_ROUNDS + 1):
+        if full_rounds >= spec.max_rounds and not refit:
+            break
         # the starts compete, and the annealing runs, in the first round only: a later
         # round starts at the accepted values on a structure rebuilt there
         later = rounds > 1
@@ -598,6 +615,8 @@ def _fit_rounds(su: Setup, spec: CalibrationSpec, temps) -> Calibrated:
             progress=_PROGRESS.get(),
             **({"threshold_starts": (1.0,)} if spec.warm_start or later else {}),
         )
+        cost_start = fitted.cost_before if cost_start is None else cost_start
+        steps += fitted.steps
         # The structure (contacts, first rest) was fixed at the start values; rebuild it at
         # the fit and accept the step only if the cost on the rebuilt structure is lower,
         # else halve the step (in the fitted parameterisation): a weakly determined
@@ -685,11 +704,20 @@ def _fit_rounds(su: Setup, spec: CalibrationSpec, temps) -> Calibrated:
                 f"round {rounds}: step shortened to {how} of the fit so that the "
                 "runtime's contacts stay valid"
             )
+        refit = how != "full"
+        full_rounds += not refit
         contacts = np.asarray(batch.data.contacts)
-        if np.array_equal(contacts, contacts_prev):
+        if not refit and np.array_equal(contacts, contacts_prev):
             break
         contacts_prev = contacts
     assert result is not None
+    result = replace(result, cost_before=cost_start, steps=steps)
+    if refit:
+        raise FitError(
+            f"the fit did not settle: after {rounds} rounds the last accepted values were"
+            " not a fit (a shortened step or thresholds held at their priors); check the"
+            " recordings' stance and contacts"
+        )
     result = replace(result, problem=problem)
     lengths = hard_lengths(batch, values, index, spec.length)
     # the runtime at the final values is the pass that built the final structure
