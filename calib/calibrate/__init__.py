@@ -34,7 +34,9 @@ on the left leg), keeps scale 1 and the file says so.
 
 The fit runs in rounds: the twin's structure (contacts, first rest) is fixed at the
 current values, the parameters are fitted, the structure is rebuilt at the result by the
-runtime, and so on until the contacts no longer change (at most ``max_rounds``). The
+runtime, and so on until the contacts no longer change (at most ``max_rounds``; a round
+that took the thresholds back to their priors is followed by one that fits the other
+values again, the thresholds held, and does not count). The
 runtime runs once per leg for each set of values tried; its result fixes the structure,
 gives the mocap targets and, at the final values, the parity check. A fit whose last
 solve did not converge (:func:`calib.fit.convergence`: a Gauss-Newton step from its

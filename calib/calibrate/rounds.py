@@ -573,9 +573,10 @@ def _fit_annealed(setup: Setup, spec: CalibrationSpec) -> Calibrated:
         return replace(cal, notes=(*cal.notes, note))
 
 
-#: Rounds beyond ``max_rounds`` for refitting after a round that accepted values no
-#: solve found (:func:`_fit_rounds`).
-EXTRA_ROUNDS = 3
+#: Rounds beyond ``max_rounds`` for refitting after a round that took the thresholds
+#: back to their priors (:func:`_fit_rounds`; it happens once: the thresholds are then
+#: held).
+EXTRA_ROUNDS = 1
 
 
 def _fit_rounds(su: Setup, spec: CalibrationSpec, temps) -> Calibrated:
@@ -593,18 +594,18 @@ def _fit_rounds(su: Setup, spec: CalibrationSpec, temps) -> Calibrated:
     contacts_prev = np.asarray(batch.data.contacts)
     cost_prev = _cost(problem, temps[-1])
     seg_prev = su.segmentation_errors
-    # A round that accepts anything but the full fit (the thresholds back at their
-    # priors, or a shortened step) leaves values that no solve found: the next round
-    # fits again from them (with the thresholds held, where they were). Such a round
-    # does not count against ``max_rounds``, up to :data:`EXTRA_ROUNDS` of them: cohort
-    # seed 7, C001, per leg: the thresholds went back to 0.49 m/s^2 with the scales of
-    # the fit at 0.08 and were exported unrefitted (left -15.9 -> -22.8 mm; +1.4 mm
-    # refitted).
+    # A round that takes the thresholds back to their priors leaves the other values
+    # where the solve put them beside the thresholds it wanted: no solve found those
+    # values. The next round fits them again, the thresholds held, and does not count
+    # against ``max_rounds`` (cohort seed 7, C001, per leg: the scales of a fit with a
+    # threshold at 0.08 m/s^2 were exported with the thresholds at 0.49, left -15.9 ->
+    # -22.8 mm; refitted +0.8 mm). (A shortened step is a damped step of the fit, as
+    # before: the next round solves from it if the contacts changed.)
     refit = False
-    full_rounds = 0
+    counted = 0
     cost_start, steps = None, 0  # the whole fit's: the first solve's start, every step
     for rounds in range(1, spec.max_rounds + EXTRA_ROUNDS + 1):
-        if full_rounds >= spec.max_rounds and not refit:
+        if counted >= spec.max_rounds and not refit:
             break
         # the starts compete, and the annealing runs, in the first round only: a later
         # round starts at the accepted values on a structure rebuilt there
@@ -704,8 +705,8 @@ def _fit_rounds(su: Setup, spec: CalibrationSpec, temps) -> Calibrated:
                 f"round {rounds}: step shortened to {how} of the fit so that the "
                 "runtime's contacts stay valid"
             )
-        refit = how != "full"
-        full_rounds += not refit
+        refit = how == "thresholds at their priors"
+        counted += not refit
         contacts = np.asarray(batch.data.contacts)
         if not refit and np.array_equal(contacts, contacts_prev):
             break
@@ -714,9 +715,9 @@ def _fit_rounds(su: Setup, spec: CalibrationSpec, temps) -> Calibrated:
     result = replace(result, cost_before=cost_start, steps=steps)
     if refit:
         raise FitError(
-            f"the fit did not settle: after {rounds} rounds the last accepted values were"
-            " not a fit (a shortened step or thresholds held at their priors); check the"
-            " recordings' stance and contacts"
+            f"the fit did not settle: round {rounds} held the thresholds at their priors"
+            " and no refit of the other values lowered the cost on the rebuilt structure;"
+            " check the recordings' stance and contacts"
         )
     result = replace(result, problem=problem)
     lengths = hard_lengths(batch, values, index, spec.length)
