@@ -13,7 +13,9 @@ simulated points without the strap's oscillation (joint centres have none)::
 
 It prints, per point (its height above the ankle as a share of the shank), the 99th
 percentile of the point's acceleration over the walk and of its specific force, and the
-shank's sagittal turning rate. On a real leg the knee hangs from the hip by the thigh and
+shank's sagittal turning rate; and at toe off (a toe point's horizontal speed passing
+0.5 m/s: the real toe marker, the simulated toe tip) the knee's and the ankle's vertical
+velocity, the knee's speed and the shank's inclination. On a real leg the knee hangs from the hip by the thigh and
 accelerates far less than the ankle; in the simulator the shank's pitch and the ankle's
 path are designed apart, so the knee is thrown about as hard as the ankle. Exits 0 with a
 message when the data folder is absent.
@@ -37,6 +39,7 @@ from experiments._sibling import sibling  # noqa: E402
 from pipeline.constants import STANDARD_GRAVITY_M_S2 as G  # noqa: E402
 from pipeline.sim.gait import build_leg_model, plan_walk  # noqa: E402
 from pipeline.sim.kinematics import evaluate_leg  # noqa: E402
+from pipeline.sim.leg import foot_points  # noqa: E402
 from pipeline.sim.params import SubjectParams, TrialConfig  # noqa: E402
 from pipeline.sim.presets import paper_subjects  # noqa: E402
 
@@ -44,6 +47,8 @@ FS_HZ = 100.0
 #: Points on the shank, as a share of the ankle-to-knee distance.
 SHARES = (0.0, 0.25, 0.5, 0.75, 1.0)
 NEURA = "neura-sparse-sample"
+#: A toe marker faster than this (m/s, horizontal) has left the floor.
+TOE_OFF_SPEED_M_S = 0.5
 
 
 def _walk_rows(stance: np.ndarray) -> tuple[int, int, np.ndarray]:
@@ -69,6 +74,29 @@ def _stats(points: dict[float, np.ndarray], rows: slice) -> dict[str, float]:
     return out
 
 
+def _at_toe_off(points: dict[float, np.ndarray], rows: np.ndarray) -> dict[str, float]:
+    """Medians over the toe-offs at ``rows``: the knee's and the ankle's vertical
+    velocity, the knee's horizontal speed and the shank's inclination."""
+    knee_v = np.gradient(points[1.0], 1.0 / FS_HZ, axis=0)[rows]
+    ankle_v = np.gradient(points[0.0], 1.0 / FS_HZ, axis=0)[rows]
+    d = (points[1.0] - points[0.0])[rows]
+    incl = np.degrees(np.arctan2(np.linalg.norm(d[:, :2], axis=1), d[:, 2]))
+    return {
+        "to_knee_vz_m_s": float(np.median(knee_v[:, 2])),
+        "to_knee_speed_m_s": float(np.median(np.linalg.norm(knee_v[:, :2], axis=1))),
+        "to_ankle_vz_m_s": float(np.median(ankle_v[:, 2])),
+        "to_shank_incl_deg": float(np.median(incl)),
+    }
+
+
+def real_toe_offs(toe: np.ndarray, a: int, b: int) -> np.ndarray:
+    """Rows in ``[a, b)`` where the toe marker's horizontal speed first exceeds
+    :data:`TOE_OFF_SPEED_M_S` after a slower stretch (toe off, from the marker alone)."""
+    speed = np.linalg.norm(np.gradient(toe[:, :2], 1.0 / FS_HZ, axis=0), axis=1)
+    up = np.flatnonzero((speed[1:] > TOE_OFF_SPEED_M_S) & (speed[:-1] <= TOE_OFF_SPEED_M_S)) + 1
+    return up[(up >= a) & (up < b)]
+
+
 def real_legs(data: Path) -> list[dict]:
     """Per leg of the real walker: gait and the statistics of its shank points."""
     S = sibling("seed_on_real_shank")
@@ -85,6 +113,7 @@ def real_legs(data: Path) -> list[dict]:
         times = np.diff(mid) / FS_HZ
         full = strides > 0.8 * np.median(strides)  # not the half strides nor the turn
         points = {h: S.shank_point(vicon, side, h * length) for h in SHARES}
+        toe_offs = real_toe_offs(S._joint(vicon, f"{s}TOE"), a, b)
         rows.append(
             {
                 "source": f"real {NEURA} {side}",
@@ -92,6 +121,8 @@ def real_legs(data: Path) -> list[dict]:
                 "stride_s": float(np.median(times[full])),
                 "shank_m": length,
                 **_stats(points, slice(a, b)),
+                "n_toe_offs": int(toe_offs.size),
+                **_at_toe_off(points, toe_offs),
             }
         )
     return rows
@@ -112,12 +143,18 @@ def sim_leg(subject: SubjectParams, shank_m: float, label: str, seed: int = 0) -
     # the walk: the second stance middle to the one before last (as for the real legs)
     mids = 0.5 * (lp.ic_s[:-1] + lp.to_s[1:])
     a, b = (int(round(x * FS_HZ)) for x in (mids[0], mids[-1]))
+    # the toe tip (a point on the foot), for toe off by the real legs' rule
+    tip = foot_points(subject.geometry)[2]
+    toe = evaluate_leg(replace(model, mount="foot", sensor_offset_m=tip), t).position_m
+    toe_offs = real_toe_offs(toe, a, b)
     return {
         "source": label,
         "stride_m": 2.0 * subject.left.step_length_m,
         "stride_s": subject.stride_time_s,
         "shank_m": shank_m,
         **_stats(points, slice(a, b)),
+        "n_toe_offs": int(toe_offs.size),
+        **_at_toe_off(points, toe_offs),
     }
 
 
@@ -159,6 +196,13 @@ def _print(df: pd.DataFrame) -> None:
             f"{matched[key]:.1f} m/s^2 simulated at the real walker's gait, "
             f"{real[key].min():.1f}-{real[key].max():.1f} m/s^2 real"
         )
+    print(
+        f"at toe off the real knee moves level (vertical {real.to_knee_vz_m_s.min():+.2f} to "
+        f"{real.to_knee_vz_m_s.max():+.2f} m/s) while the ankle rises "
+        f"({real.to_ankle_vz_m_s.min():+.2f} to {real.to_ankle_vz_m_s.max():+.2f} m/s); the "
+        f"simulated knee drops at {matched.to_knee_vz_m_s:+.2f} m/s, its ankle rises at "
+        f"{matched.to_ankle_vz_m_s:+.2f} m/s"
+    )
 
 
 def main(argv=None) -> int:
