@@ -262,6 +262,10 @@ KNOWN_MISSES: dict[tuple[str, str, str], str] = {
     ("shank", "S01", "stance_min_dps"): "measured left 18.76, right 13.36, real 26.85-32.69",
     ("shank", "S01", "stance_fraction"): "measured left 0.3191, right 0.333, real 0.238-0.2682",
     ("shank", "S01", "stance_rate_dps"): "measured left 27.97, right 23.16, real 39.31-45.65",
+    ("shank", "H01", "stance_turn_cv"): "measured left 0.1188, right 0.1214, real 0.1869-0.3771",
+    ("shank", "S01", "stance_turn_cv"): "measured left 0.1017, right 0.08344, real 0.1869-0.3771",
+    ("foot", "H01", "stance_turn_cv"): "measured left 0.05255, right 0.05505, real 0.1681-1.295",
+    ("foot", "S01", "stance_turn_cv"): "measured right 0.01971, real 0.1681-1.295",
     ("foot", "S01", "gyr_max_dps"): "measured right 284, real 402.2-1749",
     ("foot", "S01", "gyr_f95_hz"): "measured left 4.5, right 4, real 5-19",
 }
@@ -322,3 +326,34 @@ def test_realism_statistics_see_stillness_defects_and_impacts():
     assert s["heel_strike_g"] == pytest.approx(5.0, rel=1e-6)
     assert 0.5 < s["stance_fraction"] < 0.72  # still 70 % of each stride
     assert s["defects_per_10k"] == pytest.approx(1e4 * 3 / (t.size + 1))
+
+
+def test_stance_turn_cv_is_the_spread_of_the_angle_turned_in_stance():
+    """On a synthetic walk whose stance turns at 10 or 20 deg/s in alternate strides (so
+    the angles turned alternate a and 2a), ``stance_turn_cv`` is that pattern's CV; at one
+    rate it is about 0. Within 5 %: the detected stance also takes in the ends of the
+    swings (the same in every stride), and the walk holds fewer than the 20 strides of the
+    ideal pattern."""
+    from pipeline.sim.realism import leg_statistics
+    from pipeline.types import LegRecording
+
+    fs = 100.0
+    t = np.arange(0, 20, 1 / fs)
+    phase = t % 1.0
+    swing = (phase > 0.6) & (phase < 0.9)
+    acc = np.tile([0.0, 0.0, G], (t.size, 1))
+    acc[swing, 0] = 8.0 * np.sin(2 * np.pi * (phase[swing] - 0.6) / 0.3)
+
+    def cv(stance_dps):
+        gyr = np.zeros((t.size, 3))
+        gyr[:, 1] = np.where(
+            swing, np.sin(np.pi * (phase - 0.6) / 0.3) * 8.0, np.radians(stance_dps)
+        )
+        return leg_statistics(LegRecording(acc, gyr, fs))["stance_turn_cv"]
+
+    k = np.floor(t - 0.75).astype(int)  # strides run from swing peak to swing peak
+    alternating = np.where(k % 2 == 0, 10.0, 20.0)
+    angles = np.tile([1.0, 2.0], 10)
+    ideal = angles.std(ddof=1) / angles.mean()
+    assert cv(np.full(t.size, 10.0)) < 0.02
+    assert cv(alternating) == pytest.approx(ideal, rel=0.05)

@@ -37,6 +37,11 @@ Statistics (:data:`STATISTICS` names them, with their units):
     Median ``|omega|`` over those detected-stance samples (deg/s): how far the sensor
     turns while a zero-velocity update takes it to be still; times the sensor's height
     above the ankle it is the speed the update wrongly zeroes on a shank.
+``stance_turn_cv``
+    Over strides, the coefficient of variation (SD over mean, ddof 1) of the angle the
+    sensor turns in the stride's detected stance (the integral of ``|omega|`` there): how
+    much what a zero-velocity update wrongly zeroes varies from stride to stride, the
+    source of a plain update's stride-to-stride spread on a shank.
 ``defects_per_10k``
     Duplicated rows plus missing samples per 10 000 rows, from the reader's report
     (``LegRecording.report``).
@@ -65,6 +70,7 @@ STATISTICS: dict[str, tuple[str, str]] = {
     "stance_min_dps": ("deg/s", "per-stride minimum |gyr| in detected stance, median"),
     "stance_fraction": ("", "detected stance at 0.05 g"),
     "stance_rate_dps": ("deg/s", "|gyr| in detected stance, median"),
+    "stance_turn_cv": ("", "angle turned in detected stance, CV over strides"),
     "defects_per_10k": ("/10k rows", "duplicated rows + missing samples"),
 }
 
@@ -160,6 +166,11 @@ def leg_statistics(
     in_stance = stance & walk
     if in_stance.any():
         out["stance_rate_dps"] = float(np.median(gyr_dps[in_stance]))
+    turned = np.array(
+        [gyr_dps[a:b][stance[a:b]].sum() / fs for a, b in strides if stance[a:b].any()]
+    )
+    if turned.size >= 3 and turned.mean() > 0:
+        out["stance_turn_cv"] = float(turned.std(ddof=1) / turned.mean())
     return out
 
 
