@@ -13,6 +13,10 @@ every real recording::
     python experiments/realism.py [--preset paper|cohort] [--seed 0] [--subjects N]
         [--data ../shared/data] [--out realism.csv]
 
+Then the shank again for a simulated wearer who walks the real shank walker's own gait
+(stride length and time from its Vicon reference; the preset's healthy wearer and devices
+otherwise), since the one real shank walker is slower than the preset's.
+
 Exit status 0 whatever passes (it is a report); the table says which statistics fail.
 """
 
@@ -79,6 +83,49 @@ def sim_statistics(preset: str, seed: int, n_subjects: int | None) -> pd.DataFra
     return df.groupby(["mount", "subject", "side"], as_index=False)[list(STATISTICS)].median()
 
 
+#: The simulated wearer who walks the real shank walker's gait (:func:`matched_statistics`).
+MATCHED = "M01"
+
+
+def matched_statistics(data: Path, seed: int, n_trials: int = 6) -> tuple[pd.DataFrame, str]:
+    """The paper preset's healthy wearer and devices, shank bracelets, walking the gait of
+    the real shank recording (``neura-sparse-sample``: its stride length and time from the
+    Vicon reference, :mod:`experiments.shank_kinematics`): one row per leg, the median
+    over ``n_trials`` walks, and a line that says the gait. So that the shank's
+    statistics are compared at one speed: the real walker is slower than the preset's."""
+    from pipeline.sim import simulate_trial
+    from pipeline.sim.params import TrialConfig
+    from pipeline.sim.presets import paper_devices
+
+    K = sibling("shank_kinematics")
+    real = K.real_legs(data)
+    stride_m = float(np.mean([r["stride_m"] for r in real]))
+    stride_s = float(np.mean([r["stride_s"] for r in real]))
+    subject = replace(K.matched_subject(stride_m, stride_s), subject=MATCHED)
+    devices = paper_devices()
+    rows = []
+    for k, rng in enumerate(np.random.default_rng(seed).spawn(n_trials)):
+        config = TrialConfig(
+            trial=f"T{k + 1:02d}",
+            mount="shank",
+            leading_side="right" if k % 2 == 0 else "left",
+        )
+        trial = simulate_trial(subject, devices, config, rng).trial
+        for side in ("left", "right"):
+            rec = trial.leg(side)
+            rows.append(
+                {
+                    "mount": "shank",
+                    "subject": MATCHED,
+                    "side": side,
+                    **leg_statistics(rec, rec.fs_nominal_hz),
+                }
+            )
+    df = pd.DataFrame(rows)
+    df = df.groupby(["mount", "subject", "side"], as_index=False)[list(STATISTICS)].median()
+    return df, f"{MATCHED}: {stride_m:.2f} m strides at {stride_s:.2f} s"
+
+
 def ranges_by_mount(real: pd.DataFrame) -> dict[str, dict[str, RealRange]]:
     """Per mount, per statistic, the real range (device statistics over every recording)."""
     every = real_ranges(real.to_dict("records"))
@@ -115,8 +162,8 @@ def verdict_table(sim: pd.DataFrame, ranges: dict[str, dict[str, RealRange]]) ->
     return pd.DataFrame(rows)
 
 
-def format_report(real: pd.DataFrame, table: pd.DataFrame) -> str:
-    lines = ["Real recordings:", real.round(3).to_string(index=False), ""]
+def format_report(real: pd.DataFrame | None, table: pd.DataFrame) -> str:
+    lines = [] if real is None else ["Real recordings:", real.round(3).to_string(index=False), ""]
     for mount, part in table.groupby("mount", sort=False):
         lines.append(f"Simulated {mount} against the real {mount} range:")
         wide = []
@@ -150,8 +197,15 @@ def main(argv=None) -> int:
         print("no real recordings: nothing to compare with")
         return 0
     sim = sim_statistics(args.preset, args.seed, args.subjects)
-    table = verdict_table(sim, ranges_by_mount(real))
+    ranges = ranges_by_mount(real)
+    table = verdict_table(sim, ranges)
     print(format_report(real, table))
+    if (real["mount"] == "shank").any():
+        matched, gait = matched_statistics(args.data, args.seed)
+        m_table = verdict_table(matched, ranges)
+        print(f"At the real shank walker's gait ({gait}), the preset's healthy wearer otherwise:")
+        print(format_report(None, m_table))
+        table = pd.concat([table, m_table], ignore_index=True)
     if args.out is not None:
         table.to_csv(args.out, index=False)
         real.to_csv(args.out.with_name(args.out.stem + "_real.csv"), index=False)
