@@ -9,6 +9,7 @@ files written by :func:`write_mocap` and edited here.
 from __future__ import annotations
 
 import string
+import struct
 import tempfile
 from pathlib import Path
 
@@ -423,6 +424,36 @@ def test_damaged_c3d_gives_only_input_errors(edits, cut):
         except InputError:
             return
         assert m.positions_m.shape[2] == 3 and m.fs_hz > 0
+
+
+def _char_param_dim_counts(data: bytes) -> list[int]:
+    """Byte offsets of the dimension count of every text parameter of a (little-endian)
+    C3D file's parameter section."""
+    off = (data[0] - 1) * 512
+    pos, out = off + 4, []
+    while True:
+        n_char, gid = struct.unpack("bb", data[pos : pos + 2])
+        if n_char == 0:
+            return out
+        name_end = pos + 2 + abs(n_char)
+        (step,) = struct.unpack("<H", data[name_end : name_end + 2])
+        if gid > 0 and struct.unpack("b", data[name_end + 2 : name_end + 3])[0] == -1:
+            out.append(name_end + 3)
+        if step == 0:
+            return out
+        pos = name_end + step
+
+
+def test_text_parameter_without_dimensions_is_refused_before_ezc3d(tmp_path):
+    """One byte, a text parameter's dimension count set to 0, made ezc3d crash the
+    interpreter (found by the fuzz test above): refused with the parameter named."""
+    for at in _char_param_dim_counts(_VALID_C3D):
+        data = bytearray(_VALID_C3D)
+        data[at] = 0
+        path = tmp_path / f"scalar_text_{at}.c3d"
+        path.write_bytes(bytes(data))
+        with pytest.raises(InputError, match="is text without dimensions"):
+            read_mocap(path)
 
 
 def test_non_numeric_cell_names_line_and_column(tmp_path):

@@ -168,6 +168,14 @@ def check_structure(path: Path, data: bytes) -> Layout:
                     f"{bad}: parameter {name} has type {kind} and {n_dims} dimensions (C3D allows types"
                     " -1, 1, 2, 4 and up to 7 dimensions); the file is damaged"
                 )
+            if kind == -1 and n_dims == 0:
+                # a character scalar: the C3D format allows it, but ezc3d crashes the
+                # interpreter on it (segmentation fault; found by the damaged-C3D fuzz test:
+                # one byte, ANALOG:FORMAT's dimension count 2 -> 0)
+                raise InputError(
+                    f"{bad}: parameter {groups.get(gid, gid)}:{name} is text without dimensions"
+                    " (no string length); the file is damaged"
+                )
             p += 2
             dims = tuple(data[p : p + n_dims])
             p += n_dims
