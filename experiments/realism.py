@@ -5,7 +5,8 @@ hemiparetic S01, each leg; the median over its trials) and for every real record
 ``../shared/data`` of the same mount (shank: ``neura-sparse-sample`` ``LowLeg`` and
 ``LowLeg2``; foot: ``pyshoe-vicon``, ``gaitmap-healthy``, ``gaitmap-ms``,
 ``xio-gait-tracking``, ``ximu``, the ``neura`` feet; read by
-``experiments/real_recordings.py``'s loaders), the statistics of
+``experiments/real_recordings.py``'s loaders; the strides the runtime flags ``turn`` left
+out, since the simulator walks straight), the statistics of
 :mod:`pipeline.sim.realism`, and pass or fail against the range the real recordings of
 that mount span. The stream defects are a device's, not a mount's: their range is over
 every real recording::
@@ -59,8 +60,38 @@ def real_statistics(data: Path) -> tuple[pd.DataFrame, list[str]]:
                 time_s=None,
                 row_index=None,
             )
-        rows.append({"mount": c.mount, "recording": c.key, **leg_statistics(rec)})
+        turning, n_turning = turning_samples(rec, c.mount)
+        rows.append(
+            {
+                "mount": c.mount,
+                "recording": c.key,
+                **leg_statistics(rec, exclude=turning),
+                "turning_strides": n_turning,
+            }
+        )
     return pd.DataFrame(rows), missing
+
+
+def turning_samples(rec, mount: str) -> tuple[np.ndarray, int]:
+    """The samples of the strides the runtime flags ``turn`` (its heading changed by more
+    than 30 degrees; the mount's defaults), and how many strides those are: the simulator
+    walks straight, so a real recording's turns are left out of its statistics."""
+    from pipeline.errors import InputError
+    from pipeline.mounts import mount_params
+    from pipeline.process import process_leg
+
+    out = np.zeros(rec.acc_m_s2.shape[0], dtype=bool)
+    try:
+        res = process_leg(rec.acc_m_s2, rec.gyr_rad_s, rec.fs_nominal_hz, mount_params(mount))
+    except InputError:
+        return out, 0
+    st = res.strides
+    n = 0
+    for a, b, flags in zip(st.i_start, st.i_end, st.flags, strict=True):
+        if "turn" in str(flags).split(";"):
+            out[int(a) : int(b)] = True
+            n += 1
+    return out, n
 
 
 def sim_statistics(preset: str, seed: int, n_subjects: int | None) -> pd.DataFrame:

@@ -222,8 +222,8 @@ def test_foot_is_never_still_in_foot_flat_yet_stays_in_place():
 #
 # The statistics of pipeline.sim.realism on the simulated paper preset (each leg, the
 # median over its six trials) must lie inside the range the real recordings of the same
-# mount in ../shared/data span (experiments/realism.py prints the table). No margin: the
-# real range itself. Where the simulator does not yet reach it the case is an xfail
+# mount in ../shared/data span, their strides that turn left out (experiments/realism.py
+# prints the table). No margin: the real range itself. Where the simulator does not yet reach it the case is an xfail
 # (strict, so it must be lifted once it passes) with the value measured.
 
 
@@ -251,23 +251,24 @@ def sim_statistics_paper():
 
 #: (mount, subject, statistic) -> the value measured when the simulator missed the range.
 KNOWN_MISSES: dict[tuple[str, str, str], str] = {
-    ("shank", "H01", "acc_p99_g"): "measured left 5.187, right 5.037, real 1.808-2.457",
+    ("shank", "H01", "acc_p99_g"): "measured left 5.187, right 5.037, real 1.772-2.137",
     ("shank", "H01", "heel_strike_g"): "measured left 3.262, right 3.212, real 2.205-2.76",
-    ("shank", "H01", "stance_fraction"): "measured left 0.1484, right 0.1534, real 0.238-0.2682",
-    ("shank", "H01", "stance_rate_dps"): "measured left 37.17, right 34.75, real 39.31-45.65",
-    ("shank", "S01", "acc_p99_g"): "measured left 3.145, real 1.808-2.457",
+    ("shank", "H01", "gyr_max_dps"): "measured 462 both legs, real 331.4-338.6 (straight, slower)",
+    ("shank", "H01", "stance_min_dps"): "measured right 29.3, real 30.21-40.04",
+    ("shank", "H01", "stance_fraction"): "measured left 0.1484, right 0.1534, real 0.2063-0.2814",
+    ("shank", "H01", "stance_rate_dps"): "measured left 37.17, right 34.75, real 42.07-52.2",
+    ("shank", "H01", "stance_turn_cv"): "measured left 0.1188, right 0.1214, real 0.1469-0.3604",
+    ("shank", "S01", "acc_p99_g"): "measured left 3.145, right 2.23, real 1.772-2.137",
     ("shank", "S01", "heel_strike_g"): "measured left 3.137, right 2.049, real 2.205-2.76",
-    ("shank", "S01", "gyr_max_dps"): "measured left 359.6, right 225.2, real 459.9-508.1",
-    ("shank", "S01", "gyr_f95_hz"): "measured right 3.5, real 4-8",
-    ("shank", "S01", "stance_min_dps"): "measured left 18.76, right 13.36, real 26.85-32.69",
-    ("shank", "S01", "stance_fraction"): "measured left 0.3191, right 0.333, real 0.238-0.2682",
-    ("shank", "S01", "stance_rate_dps"): "measured left 27.97, right 23.16, real 39.31-45.65",
-    ("shank", "H01", "stance_turn_cv"): "measured left 0.1188, right 0.1214, real 0.1869-0.3771",
-    ("shank", "S01", "stance_turn_cv"): "measured left 0.1017, right 0.08344, real 0.1869-0.3771",
-    ("foot", "H01", "stance_turn_cv"): "measured left 0.05255, right 0.05505, real 0.1681-1.295",
-    ("foot", "S01", "stance_turn_cv"): "measured right 0.01971, real 0.1681-1.295",
-    ("foot", "S01", "gyr_max_dps"): "measured right 284, real 402.2-1749",
-    ("foot", "S01", "gyr_f95_hz"): "measured left 4.5, right 4, real 5-19",
+    ("shank", "S01", "gyr_max_dps"): "measured left 359.6, right 225.2, real 331.4-338.6",
+    ("shank", "S01", "gyr_f95_hz"): "measured right 3.5, real 4-7",
+    ("shank", "S01", "stance_min_dps"): "measured left 18.76, right 13.36, real 30.21-40.04",
+    ("shank", "S01", "stance_fraction"): "measured left 0.3191, right 0.333, real 0.2063-0.2814",
+    ("shank", "S01", "stance_rate_dps"): "measured left 27.97, right 23.16, real 42.07-52.2",
+    ("shank", "S01", "stance_turn_cv"): "measured left 0.1017, right 0.08344, real 0.1469-0.3604",
+    ("foot", "H01", "stance_turn_cv"): "measured left 0.05255, right 0.05505, real 0.1011-0.6548",
+    ("foot", "S01", "gyr_max_dps"): "measured right 284, real 437-1749",
+    ("foot", "S01", "stance_turn_cv"): "measured left 1.055, right 0.01971, real 0.1011-0.6548",
 }
 
 
@@ -357,3 +358,25 @@ def test_stance_turn_cv_is_the_spread_of_the_angle_turned_in_stance():
     ideal = angles.std(ddof=1) / angles.mean()
     assert cv(np.full(t.size, 10.0)) < 0.02
     assert cv(alternating) == pytest.approx(ideal, rel=0.05)
+
+
+def test_excluded_samples_take_their_strides_out_of_the_statistics():
+    """``exclude`` (turning, in the real recordings) drops every stride that holds an
+    excluded sample: the faster swings of the second half then do not count."""
+    from pipeline.sim.realism import leg_statistics
+    from pipeline.types import LegRecording
+
+    fs = 200.0  # resampled to 100 Hz inside; the flags follow
+    t = np.arange(0, 20, 1 / fs)
+    phase = t % 1.0
+    swing = (phase > 0.6) & (phase < 0.9)
+    peak = np.where(t < 10.0, 8.0, 12.0)
+    gyr = np.zeros((t.size, 3))
+    gyr[:, 1] = np.where(swing, np.sin(np.pi * (phase - 0.6) / 0.3) * peak, 0.0)
+    acc = np.tile([0.0, 0.0, G], (t.size, 1))
+    acc[swing, 0] = 8.0 * np.sin(2 * np.pi * (phase[swing] - 0.6) / 0.3)
+    rec = LegRecording(acc, gyr, fs)
+    assert leg_statistics(rec)["gyr_max_dps"] == pytest.approx(np.degrees(12.0), rel=1e-2)
+    kept = leg_statistics(rec, exclude=t >= 9.5)
+    assert kept["gyr_max_dps"] == pytest.approx(np.degrees(8.0), rel=1e-2)
+    assert np.isnan(leg_statistics(rec, exclude=np.ones(t.size, bool))["gyr_max_dps"])

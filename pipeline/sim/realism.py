@@ -111,7 +111,10 @@ def _resampled(x: np.ndarray, fs_hz: float, to_hz: float) -> np.ndarray:
 
 
 def leg_statistics(
-    rec: LegRecording, fs_hz: float | None = None, common_fs_hz: float | None = COMMON_FS_HZ
+    rec: LegRecording,
+    fs_hz: float | None = None,
+    common_fs_hz: float | None = COMMON_FS_HZ,
+    exclude: np.ndarray | None = None,
 ) -> dict[str, float]:
     """The statistics of :data:`STATISTICS` for one leg recording.
 
@@ -125,6 +128,9 @@ def leg_statistics(
         Resample to this rate first (anti-aliased), so that recordings of different
         rates are compared at one bandwidth: a 100 Hz device low-passes its impacts,
         a 400 Hz one does not (default :data:`COMMON_FS_HZ`; None keeps the rate).
+    exclude:
+        ``(n,)`` bool over the recording's samples: a stride that holds any of them is not
+        counted (turning strides, when the recording is compared with straight walking).
 
     Returns
     -------
@@ -139,6 +145,14 @@ def leg_statistics(
     acc_g = np.linalg.norm(acc, axis=1) / STANDARD_GRAVITY_M_S2
     gyr_dps = np.degrees(np.linalg.norm(gyr, axis=1))
     strides = _strides(stride_peaks(gyr, fs), fs)
+    if exclude is not None:
+        ex = np.asarray(exclude, dtype=bool)
+        # each sample at the common rate takes the flag of the recording's sample it falls in
+        idx = np.minimum(
+            (np.arange(acc.shape[0]) * (ex.size / acc.shape[0])).astype(int), ex.size - 1
+        )
+        ex = ex[idx]
+        strides = [(a, b) for a, b in strides if not ex[a:b].any()]
     out = dict.fromkeys(STATISTICS, float("nan"))
     rep = rec.report
     if rep is not None and rep.n_rows > 0:
