@@ -94,24 +94,30 @@ def turning_samples(rec, mount: str) -> tuple[np.ndarray, int]:
     return out, n
 
 
-def sim_statistics(preset: str, seed: int, n_subjects: int | None) -> pd.DataFrame:
-    """One row per simulated mount, subject and leg: the median over its trials."""
-    rows = []
-    for mount in ("shank", "foot"):
-        sim = simulate_study(preset, seed=seed, mount=mount, n_subjects=n_subjects)
-        for st in sim.trials:
-            for side in ("left", "right"):
-                rec = st.trial.leg(side)
-                rows.append(
-                    {
-                        "mount": mount,
-                        "subject": st.trial.subject,
-                        "side": side,
-                        **leg_statistics(rec, rec.fs_nominal_hz),
-                    }
-                )
+def _median_over_trials(trials, mount: str) -> pd.DataFrame:
+    """One row per subject and leg of simulated ``trials``: the median of each statistic."""
+    rows = [
+        {
+            "mount": mount,
+            "subject": trial.subject,
+            "side": side,
+            **leg_statistics(trial.leg(side), trial.leg(side).fs_nominal_hz),
+        }
+        for trial in trials
+        for side in ("left", "right")
+    ]
     df = pd.DataFrame(rows)
     return df.groupby(["mount", "subject", "side"], as_index=False)[list(STATISTICS)].median()
+
+
+def sim_statistics(preset: str, seed: int, n_subjects: int | None) -> pd.DataFrame:
+    """One row per simulated mount, subject and leg: the median over its trials."""
+    parts = []
+    for mount in ("shank", "foot"):
+        sim = simulate_study(preset, seed=seed, mount=mount, n_subjects=n_subjects)
+        parts.append(_median_over_trials([st.trial for st in sim.trials], mount))
+    df = pd.concat(parts).sort_values(["mount", "subject", "side"])
+    return df.reset_index(drop=True)
 
 
 #: The simulated wearer who walks the real shank walker's gait (:func:`matched_statistics`).
@@ -129,32 +135,22 @@ def matched_statistics(data: Path, seed: int, n_trials: int = 6) -> tuple[pd.Dat
     from pipeline.sim.presets import paper_devices
 
     K = sibling("shank_kinematics")
-    real = K.real_legs(data)
-    stride_m = float(np.mean([r["stride_m"] for r in real]))
-    stride_s = float(np.mean([r["stride_s"] for r in real]))
+    stride_m, stride_s, _ = K.real_gait(K.real_legs(data))
     subject = replace(K.matched_subject(stride_m, stride_s), subject=MATCHED)
     devices = paper_devices()
-    rows = []
-    for k, rng in enumerate(np.random.default_rng(seed).spawn(n_trials)):
-        config = TrialConfig(
-            trial=f"T{k + 1:02d}",
-            mount="shank",
-            leading_side="right" if k % 2 == 0 else "left",
-        )
-        trial = simulate_trial(subject, devices, config, rng).trial
-        for side in ("left", "right"):
-            rec = trial.leg(side)
-            rows.append(
-                {
-                    "mount": "shank",
-                    "subject": MATCHED,
-                    "side": side,
-                    **leg_statistics(rec, rec.fs_nominal_hz),
-                }
-            )
-    df = pd.DataFrame(rows)
-    df = df.groupby(["mount", "subject", "side"], as_index=False)[list(STATISTICS)].median()
-    return df, f"{MATCHED}: {stride_m:.2f} m strides at {stride_s:.2f} s"
+    trials = [
+        simulate_trial(
+            subject,
+            devices,
+            TrialConfig(
+                trial=f"T{k + 1:02d}", mount="shank", leading_side="right" if k % 2 == 0 else "left"
+            ),
+            rng,
+        ).trial
+        for k, rng in enumerate(np.random.default_rng(seed).spawn(n_trials))
+    ]
+    gait = f"{MATCHED}: {stride_m:.2f} m strides at {stride_s:.2f} s"
+    return _median_over_trials(trials, "shank"), gait
 
 
 def ranges_by_mount(real: pd.DataFrame) -> dict[str, dict[str, RealRange]]:

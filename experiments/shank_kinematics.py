@@ -170,11 +170,15 @@ def matched_subject(stride_m: float, stride_s: float) -> SubjectParams:
     )
 
 
+def real_gait(real: list[dict]) -> tuple[float, float, float]:
+    """The real walker's stride length (m), stride time (s) and shank length (m), the mean
+    over its legs (rows of :func:`real_legs`)."""
+    return tuple(float(np.mean([r[k] for r in real])) for k in ("stride_m", "stride_s", "shank_m"))
+
+
 def table(data: Path) -> pd.DataFrame:
     real = real_legs(data)
-    stride_m = float(np.mean([r["stride_m"] for r in real]))
-    stride_s = float(np.mean([r["stride_s"] for r in real]))
-    shank_m = float(np.mean([r["shank_m"] for r in real]))
+    stride_m, stride_s, shank_m = real_gait(real)
     healthy, _ = paper_subjects()
     sim = [
         sim_leg(matched_subject(stride_m, stride_s), shank_m, "sim, the real walker's gait"),

@@ -168,9 +168,10 @@ def leg_statistics(
     hs = [acc_g[a : a + max(2, int(0.4 * t_med))].max() for a, _ in strides]
     out["heel_strike_g"] = float(np.median(hs))
     stance, _ = detect_stance(acc, fs, SEED_THRESHOLD_M_S2, gyr_threshold_rad_s=None)
-    mins = [gyr_dps[a:b][stance[a:b]].min() for a, b in strides if stance[a:b].any()]
-    if mins:
-        out["stance_min_dps"] = float(np.median(mins))
+    # each stride's angular rate in its detected stance
+    in_st = [gyr_dps[a:b][stance[a:b]] for a, b in strides if stance[a:b].any()]
+    if in_st:
+        out["stance_min_dps"] = float(np.median([r.min() for r in in_st]))
     # spectrum over the walking strides, joined (each stride's mean removed)
     x = np.concatenate([gyr_dps[a:b] - gyr_dps[a:b].mean() for a, b in strides])
     f, p = welch(x, fs=fs, nperseg=min(x.size, int(2 * fs)))
@@ -180,9 +181,7 @@ def leg_statistics(
     in_stance = stance & walk
     if in_stance.any():
         out["stance_rate_dps"] = float(np.median(gyr_dps[in_stance]))
-    turned = np.array(
-        [gyr_dps[a:b][stance[a:b]].sum() / fs for a, b in strides if stance[a:b].any()]
-    )
+    turned = np.array([r.sum() / fs for r in in_st])
     if turned.size >= 3 and turned.mean() > 0:
         out["stance_turn_cv"] = float(turned.std(ddof=1) / turned.mean())
     return out
