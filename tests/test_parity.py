@@ -43,7 +43,7 @@ from calib.batch import LegKey, build_batch  # noqa: E402
 from calib.process import LegValues, rate_gate  # noqa: E402
 from calib.process import process_leg as twin_process_leg  # noqa: E402
 
-HARD_T = 1e-6  # m/s^2: sigmoid weights are 0 or 1 to double precision but within 4e-5
+HARD_T = 1e-8  # m/s^2: sigmoid weights are 0 or 1 to double precision but within 4e-7
 
 #: Largest difference, twin minus runtime, each stage may show over the table: about a
 #: hundred times what it measured (largest over the cases, in the comments).
@@ -71,9 +71,9 @@ REAL_CASES = [
     "gaitmap healthy right",
     "gaitmap ms left",
 ]
-#: A leg whose swing holds stance runs at its threshold (paper seed 110, S01 right, T06
-#: at 0.87 m/s^2: two runs in the last 0.2 s of a swing, which the runtime drops).
-SWING_CASE = "sim shank seed 110 S01 right T06 at 0.87"
+#: A leg whose swing holds stance runs at its threshold (paper seed 110, S01 left, T01
+#: at 0.87 m/s^2: 62 samples of stance runs inside swings, which the runtime drops).
+SWING_CASE = "sim shank seed 110 S01 left T01 at 0.87"
 CASES = SIM_CASES + [SWING_CASE] + REAL_CASES
 
 SIM_BUFFER = 6144  # samples: the longest simulated leg (4997) rounded up
@@ -119,10 +119,10 @@ def _sim_cases():
         for t in sim.study.trials:
             for side in ("left", "right"):
                 out[f"sim {mount} {t.subject} {side}"] = (t.leg(side), 256.0, LegParams(zupt=zupt))
-    sim = simulate_study("paper", seed=110, mount="shank", n_trials=6)
-    (t,) = [t for t in sim.study.trials if t.subject == "S01" and t.trial == "T06"]
+    sim = simulate_study("paper", seed=110, mount="shank", n_trials=1)
+    (t,) = [t for t in sim.study.trials if t.subject == "S01" and t.trial == "T01"]
     out[SWING_CASE] = (
-        t.leg("right"),
+        t.leg("left"),
         256.0,
         LegParams(zupt="pivot", stationary_threshold_m_s2=0.87),
     )

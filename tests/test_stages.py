@@ -324,26 +324,33 @@ def test_swing_interior_in_closed_form():
 
 
 def test_a_stance_run_late_in_a_swing_does_not_stop_the_leg():
-    """Paper seed 110, S01 right, T06 at 0.87 m/s^2: two stance runs of 15 and 19 ms
-    in the last 0.2 s of a swing made that stride 0.26 m of a walk of 0.82-0.99 m
-    strides; they are no zero-velocity periods now."""
+    """Paper seed 110, S01 left, T01 at 0.87 m/s^2: four stance runs of 12-109 ms inside
+    four swings (the case was S01 right, T06 on the simulator before its stances varied
+    from stride to stride; there two such runs had made a stride 0.26 m of a walk of
+    0.82-0.99 m strides); they are no zero-velocity periods: every stride holding one
+    is as long as the others."""
     from pipeline.mounts import mount_params
     from pipeline.params import LegParams
     from pipeline.process import process_leg, stance_signals
     from pipeline.sim import simulate_study
 
-    sim = simulate_study("paper", seed=110, mount="shank", n_trials=6)
-    (t,) = [t for t in sim.study.trials if t.subject == "S01" and t.trial == "T06"]
-    leg = t.leg("right")
+    sim = simulate_study("paper", seed=110, mount="shank", n_trials=1)
+    (st,) = [s for s in sim.trials if s.trial.subject == "S01" and s.trial.trial == "T01"]
+    leg = st.trial.leg("left")
     p = mount_params("shank", LegParams()).replace(stationary_threshold_m_s2=0.87)
     res = process_leg(leg.acc_m_s2, leg.gyr_rad_s, 256.0, p)
     raw = stance_signals(leg.acc_m_s2, leg.gyr_rad_s, 256.0, p)[0]
     dropped = runs(raw & res.swing)
-    assert dropped.shape[0] == 2
-    k = int(np.searchsorted(res.strides.i_end, dropped[0, 0]))
-    length = res.strides.length_m
-    others = np.delete(length, k)
-    assert abs(length[k] / np.median(others) - 1.0) < 0.05, length
+    assert dropped.shape[0] >= 2
+    held = np.unique(np.searchsorted(res.strides.i_end, dropped[:, 0]))
+    # each stride against the true footprint-to-footprint stride it starts at (the
+    # simulator's truth), relative to the other strides' ratio (the update's own bias)
+    truth = st.truth.legs["left"]
+    j = np.abs(res.strides.i_start[:, None] - truth.ic_sample[None, :-1]).argmin(axis=1)
+    ratio = res.strides.length_m / truth.foot_stride_length_m[j]
+    others = np.delete(ratio, held)
+    for k in held:
+        assert abs(ratio[k] / np.median(others) - 1.0) < 0.05, (k, ratio)
 
 
 def test_the_safe_threshold_keeps_a_margin_from_the_swing_edges():

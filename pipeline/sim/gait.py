@@ -150,6 +150,14 @@ def _other(side: str) -> str:
     return "right" if side == "left" else "left"
 
 
+def _jitter(rng: np.random.Generator, sd: float, n: int, floor: float) -> np.ndarray:
+    """``n`` factors ``1 + sd z`` (z standard normal) within ``[floor, 2 - floor]``; ones,
+    and no draw, when ``sd`` is 0."""
+    if sd <= 0.0:
+        return np.ones(n)
+    return np.clip(1.0 + sd * rng.standard_normal(n), floor, 2.0 - floor)
+
+
 def plan_walk(subject: SubjectParams, config: TrialConfig, rng: np.random.Generator) -> WalkPlan:
     """Draw footprints and events for one straight walk.
 
@@ -219,6 +227,8 @@ def plan_walk(subject: SubjectParams, config: TrialConfig, rng: np.random.Genera
         leg = leg_of(k)
         g = gp[leg]
         heel_rise = (g.stance_fraction - g.heel_off_fraction) * t_k[i]
+        if g.heel_rise_sd > 0.0:  # drawn only when on: at 0 the streams are as before
+            heel_rise *= float(np.clip(1.0 + g.heel_rise_sd * rng.standard_normal(), 0.5, 1.5))
         if k == 1:
             ho[i] = t0 + INIT_HEEL_RISE_DELAY_S
             to[i] = ho[i] + 0.8 * heel_rise
@@ -267,13 +277,18 @@ def plan_walk(subject: SubjectParams, config: TrialConfig, rng: np.random.Genera
             * config.heel_strike_scale
             * np.maximum(1.0 + g.heel_strike_sd * rng.standard_normal(n), 0.2)
         )
+        ff = ic[idx] + g.foot_flat_fraction * t_k[idx] * _jitter(rng, g.foot_flat_sd, n, 0.4)
+        # foot flat stays before the next heel off (half way to it at the latest)
+        ho_next = np.append(ho[idx][1:], np.inf)
+        ff = np.minimum(ff, 0.5 * (ic[idx] + ho_next))
+        roll = g.stance_roll_deg * DEG * _jitter(rng, g.stance_roll_sd, n, 0.0)
         vland = np.column_stack([speed * math.cos(c_ang), np.zeros(n), -speed * math.sin(c_ang)])
         legs[side] = LegPlan(
             side=side,
             ho_s=ho[idx],
             to_s=to[idx],
             ic_s=ic[idx],
-            ff_s=ic[idx] + g.foot_flat_fraction * t_k[idx],
+            ff_s=ff,
             footprint_m=fp,
             stride_time_s=t_k[idx],
             shape_scale=scale,
@@ -286,7 +301,7 @@ def plan_walk(subject: SubjectParams, config: TrialConfig, rng: np.random.Genera
                 g.toe_clearance_m * (1.0 + 0.25 * rng.standard_normal(n)), 0.004
             ),
             circumduction_m=np.full(n, g.circumduction_m),
-            stance_roll_rad=np.full(n, g.stance_roll_deg * DEG),
+            stance_roll_rad=roll,
             contact_velocity_m_s=vland,
             rest_s=float(rest[side]),
         )

@@ -59,6 +59,9 @@ GAIT_RANGES = {
     "lateral_offset_m": (-0.3, 0.3, "m"),
     "lateral_sd_m": (0.0, 0.1, "m"),
     "stance_roll_deg": (0.0, 15.0, "deg"),
+    "heel_rise_sd": (0.0, 0.5, ""),
+    "foot_flat_sd": (0.0, 0.5, ""),
+    "stance_roll_sd": (0.0, 1.0, ""),
 }
 GEOMETRY_RANGES = {
     "ankle_height_m": (0.04, 0.15, "m"),
@@ -130,6 +133,13 @@ class GaitParams:
         How far the shank and the foot roll sideways through each walking stance (the
         foot everts, the shank sways over it), fastest in mid-stance: a stance is never
         still. Assumed, of the order of rearfoot eversion in stance (a few degrees).
+    heel_rise_sd, foot_flat_sd, stance_roll_sd:
+        Relative stride-to-stride SDs of the heel rise (heel off to toe off), of the
+        loading (initial contact to foot flat) and of the stance roll: no two stances of
+        a real foot are alike. Set so that the angle a foot sensor turns in its detected
+        stance varies from stride to stride as on the real foot recordings (the realism
+        report's ``stance_turn_cv``, real 0.10-0.66 on straight strides); with them at 0
+        every stance has the same shape and that CV is 0.02-0.06.
     """
 
     step_length_m: float = 0.68
@@ -150,6 +160,9 @@ class GaitParams:
     lateral_offset_m: float = 0.05
     lateral_sd_m: float = 0.01
     stance_roll_deg: float = 4.0
+    heel_rise_sd: float = 0.15
+    foot_flat_sd: float = 0.3
+    stance_roll_sd: float = 0.3
 
     def __post_init__(self) -> None:
         _in_range("GaitParams", "step_length_m", self.step_length_m, 0.1, 1.5, "m")
