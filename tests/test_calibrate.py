@@ -475,11 +475,11 @@ def test_pivot_radius_is_fitted_only_across_wearers_who_share_devices(sim):
 def test_shank_fit_with_a_pivot_radius_centres_every_wearer_leg(tmp_path):
     """Two wearers sharing a shank-mounted pair (pivot-aware update): the second wearer's
     radius is fitted, which leaves every wearer leg's mean stride error on the fitted
-    trials within 0.25 % (with the radius held at its setting the same fit leaves up to
-    0.43 %, measured); the file carries the radius and the runtime reproduces the fit.
-    With one trial per wearer one SE of the radius moves strides by more than the export
-    tolerance, but the fit rejects its prior, so :func:`calibrate` exports it (checked
-    without a second fit). Nor is every threshold determined: since stance runs inside a swing are no zero-velocity periods, S01's
+    trials within 0.25 % (with the radius held at its setting the same fit left up to
+    0.43 %, measured on the simulator before its stances varied); the file carries the radius and the runtime reproduces the fit.
+    With one trial per wearer one SE of the radius moves strides by 0.43 %, inside the
+    export tolerance; were it over, the fit's rejection of the prior would still export
+    it (the rule checked on this fit, without a second fit). Nor is every threshold determined: since stance runs inside a swing are no zero-velocity periods, S01's
     left runs to its lower bound and is held at its default, as calibrate does."""
     import calib.calibrate.rounds as R
     from calib.calibrate.params import resolve_settings
@@ -499,19 +499,25 @@ def test_shank_fit_with_a_pivot_radius_centres_every_wearer_leg(tmp_path):
     assert set(radii) == {first, second}
     assert cal.result.values[radii[first]] == pivot.pivot_radius_m
     assert np.isfinite(cal.result.se[radii[second]])
-    # one trial per wearer: one SE of the radius (about 1 cm) moves the second wearer's
-    # strides by more than the export tolerance; it is exported all the same, as the fit
-    # puts it 9 SE from its prior (0.211 +- 0.007 m against 0.28 m, measured); a prior
-    # the fit does not reject (here: the fitted value itself) would be kept
+    # one trial per wearer: one SE of the radius moves the second wearer's strides by
+    # 0.43 % (measured; 0.6 % before the simulated stances varied from stride to
+    # stride), inside the export tolerance, so it is exported as determined. Were it
+    # over the tolerance, it would be exported all the same, as the fit puts it many SE
+    # from its prior; a prior the fit does not reject (here: the fitted value itself)
+    # would be kept: the rule on this fit with the radius's effect set over the tolerance
     effects = R.stride_effects(cal)
     k = radii[second]
-    assert effects[k] > R.STRIDE_SE_TOL_PCT
-    gap = abs(cal.result.values[k] - setup.priors[k]) / cal.result.se[k]
-    assert gap >= R.PRIOR_REJECTED_SE
+    assert 0.0 < effects[k] <= R.STRIDE_SE_TOL_PCT
     assert k not in R._weak(cal, effects, setup.priors)
+    gap = abs(cal.result.values[k] - setup.priors[k]) / cal.result.se[k]
+    assert gap >= R.PRIOR_REJECTED_SE, gap
+    over = list(effects)
+    over[k] = 2.0 * R.STRIDE_SE_TOL_PCT
+    assert k not in R._weak(cal, over, setup.priors)
     near = np.array(setup.priors, dtype=float)
     near[k] = cal.result.values[k] + 0.5 * cal.result.se[k]
-    assert "kept at its prior" in R._weak(cal, effects, near)[k]
+    assert "kept at its prior" in R._weak(cal, over, near)[k]
+    assert k not in R._weak(cal, effects, near)  # inside the tolerance: the prior is moot
     problem = cal.result.problem
     t = problem.targets
     r = residual_vector(problem, np.zeros(int(problem.free.sum())), 1e-6)
@@ -1076,14 +1082,15 @@ def test_a_step_that_empties_a_leg_is_no_step():
 
 @pytest.mark.slow
 def test_a_solve_that_has_not_converged_goes_on_at_the_hardest_temperature(sim, monkeypatch):
-    """From the start, three solver steps per run at the hardest temperature (a fresh
-    run's first step only sets up its trust region, so one step per run never moves):
+    """From the start, two solver steps per run at the hardest temperature (a fresh
+    run's first step only sets up its trust region, so one step per run never moves;
+    three took this start to convergence once the simulated stances varied):
     without continuing it stops far from the minimum (not converged); continuing from where
     each run stopped lowers the cost, and says so per run. (The Gauss-Newton gain left is
     not compared: the run without continuing also takes the Gauss-Newton step itself at
     its end, and on the hard-limit residual, which is not smooth, that linear prediction
     need not fall as the cost does: 7.0e-4 there against 7.8e-4 after 30 runs at a lower
-    cost.) One Gauss-Newton step after each run, not :data:`calib.fit.STEP_TRIES`: five
+    cost, measured with three steps per run.) One Gauss-Newton step after each run, not :data:`calib.fit.STEP_TRIES`: five
     would take this start to convergence on their own."""
     import calib.fit as F
     from calib.calibrate.params import resolve_settings
@@ -1093,7 +1100,7 @@ def test_a_solve_that_has_not_converged_goes_on_at_the_hardest_temperature(sim, 
     monkeypatch.setattr(F, "STEP_TRIES", 1)
     spec = resolve_settings(CalibrationSpec({"mocap": 1.0}), sim[1].trials)
     problem = initial_problem(sim[1].trials, spec).problem
-    kw = {"temperatures": (0.005,), "threshold_starts": (1.0,), "max_steps": 3}
+    kw = {"temperatures": (0.005,), "threshold_starts": (1.0,), "max_steps": 2}
     few = solve(problem, max_continue=0, **kw)
     lines: list[str] = []
     more = solve(problem, max_continue=30, progress=lines.append, **kw)

@@ -56,9 +56,9 @@ def test_shank_session_and_python_example(tmp_path):
 
     # what the README says: the held-out check passed; each device's rate is fitted (the
     # right clock's 0.4 % found, within 3 SE of the truth) and so is its scale (the
-    # stride-length correction: one SE moves strides by under 0.5 %); of the one
-    # threshold per wearer H01's is fitted and S01's is held a margin under its swing
-    # edge, with the reason in the file
+    # stride-length correction: one SE moves strides by under 0.5 %); neither of the one
+    # threshold per wearer is kept (at the fitted values the runtime's contacts no longer
+    # match the mocap): both keep the mount's default, with the reason in the file
     cal = json.loads((tmp_path / "cal.json").read_text())
     assert cal["provenance"]["holdout"]["status"] == "passed"
     truth = json.loads((tmp_path / "study" / "truth.json").read_text())
@@ -70,8 +70,9 @@ def test_shank_session_and_python_example(tmp_path):
     thr = {
         w: leg["stationary_threshold_m_s2"] for w, v in cal["wearers"].items() for leg in v.values()
     }
-    assert thr["H01"]["se"] is not None, thr["H01"]
-    assert thr["S01"]["se"] is None and "swing" in thr["S01"]["reason"], thr["S01"]
+    for w in ("H01", "S01"):
+        assert thr[w]["se"] is None and "contact detection" in thr[w]["reason"], thr[w]
+        assert thr[w]["value"] == pytest.approx(0.05 * 9.80665), thr[w]
     assert (tmp_path / "eval-cal" / "agreement.csv").is_file()
     for name in ("trials.csv", "strides-cal.csv", "cal.json"):
         assert (tmp_path / name).is_file()

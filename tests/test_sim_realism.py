@@ -251,22 +251,22 @@ def sim_statistics_paper():
 
 #: (mount, subject, statistic) -> the value measured when the simulator missed the range.
 KNOWN_MISSES: dict[tuple[str, str, str], str] = {
-    ("shank", "H01", "acc_p99_g"): "measured left 5.133, right 4.943, real 1.772-2.137",
-    ("shank", "H01", "heel_strike_g"): "measured left 3.103, right 3.281, real 2.205-2.76",
-    ("shank", "H01", "gyr_max_dps"): "measured left 456.6, right 456.9, real 331.4-338.6",
-    ("shank", "H01", "stance_min_dps"): "measured right 28.85, real 30.21-40.04",
-    ("shank", "H01", "stance_fraction"): "measured left 0.1447, right 0.1604, real 0.2056-0.2807",
-    ("shank", "H01", "stance_rate_dps"): "measured left 38.1, right 36.1, real 42.07-52.19",
-    ("shank", "S01", "acc_p99_g"): "measured left 3.271, right 2.224, real 1.772-2.137",
-    ("shank", "S01", "heel_strike_g"): "measured left 3.251, real 2.205-2.76",
-    ("shank", "S01", "gyr_max_dps"): "measured left 368.2, right 215.9, real 331.4-338.6",
+    ("shank", "H01", "acc_p99_g"): "measured left 5.124, right 5.24, real 1.772-2.137",
+    ("shank", "H01", "heel_strike_g"): "measured left 3.107, right 3.181, real 2.205-2.76",
+    ("shank", "H01", "gyr_max_dps"): "measured left 456.3, right 463.5, real 331.4-338.6",
+    ("shank", "H01", "stance_min_dps"): "measured right 29.01, real 30.21-40.04",
+    ("shank", "H01", "stance_fraction"): "measured left 0.1454, right 0.1637, real 0.2056-0.2807",
+    ("shank", "H01", "stance_rate_dps"): "measured left 38.84, right 36.07, real 42.07-52.19",
+    ("shank", "S01", "acc_p99_g"): "measured left 3.152, right 2.326, real 1.772-2.137",
+    ("shank", "S01", "heel_strike_g"): "measured left 3.263, right 2.074, real 2.205-2.76",
+    ("shank", "S01", "gyr_max_dps"): "measured left 367.1, right 224, real 331.4-338.6",
     ("shank", "S01", "gyr_f95_hz"): "measured right 3.5, real 4-7",
-    ("shank", "S01", "stance_min_dps"): "measured left 18.68, right 12.75, real 30.21-40.04",
-    ("shank", "S01", "stance_fraction"): "measured left 0.318, right 0.3306, real 0.2056-0.2807",
-    ("shank", "S01", "stance_rate_dps"): "measured left 28.5, right 22.61, real 42.07-52.19",
-    ("shank", "S01", "stance_turn_cv"): "measured right 0.1434, real 0.1467-0.3605",
-    ("foot", "S01", "gyr_max_dps"): "measured right 291.1, real 437-1749",
-    ("foot", "S01", "stance_turn_cv"): "measured left 0.7452, real 0.1014-0.6554",
+    ("shank", "S01", "stance_min_dps"): "measured left 18.89, right 13.66, real 30.21-40.04",
+    ("shank", "S01", "stance_fraction"): "measured left 0.3187, right 0.33, real 0.2056-0.2807",
+    ("shank", "S01", "stance_rate_dps"): "measured left 28.66, right 23.38, real 42.07-52.19",
+    ("shank", "S01", "stance_turn_cv"): "measured left 0.1253, right 0.1349, real 0.1467-0.3605",
+    ("foot", "S01", "gyr_max_dps"): "measured right 290.7, real 437-1749",
+    ("foot", "S01", "stance_turn_cv"): "measured left 0.7293, real 0.1014-0.6554",
 }
 
 

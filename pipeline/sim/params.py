@@ -133,13 +133,18 @@ class GaitParams:
         How far the shank and the foot roll sideways through each walking stance (the
         foot everts, the shank sways over it), fastest in mid-stance: a stance is never
         still. Assumed, of the order of rearfoot eversion in stance (a few degrees).
-    heel_rise_sd, foot_flat_sd, stance_roll_sd:
-        Relative stride-to-stride SDs of the heel rise (heel off to toe off), of the
-        loading (initial contact to foot flat) and of the stance roll: no two stances of
-        a real foot are alike. Set so that the angle a foot sensor turns in its detected
-        stance varies from stride to stride as on the real foot recordings (the realism
-        report's ``stance_turn_cv``, real 0.10-0.66 on straight strides); with them at 0
-        every stance has the same shape and that CV is 0.02-0.06.
+    heel_rise_sd, stance_roll_sd:
+        Relative stride-to-stride SDs of the heel rise (heel off to toe off) and of the
+        stance roll: no two stances of a real foot are alike. Set so that the angle a
+        sensor turns in its detected stance varies from stride to stride as on the real
+        recordings (the realism report's ``stance_turn_cv``: real 0.10-0.66 on the
+        straight strides of the feet; with both at 0 every simulated stance has the same
+        shape and that CV is 0.02-0.06).
+    foot_flat_sd:
+        Relative stride-to-stride SD of the loading (initial contact to foot flat); 0 by
+        default. At 0.3 a short loading (70 ms) moved the jerkage contacts against the
+        mocap's end-of-swing events by up to 56 ms (0.1: up to 16 ms; 0: up to 9 ms),
+        and no real recording here measures how much real loadings vary.
     """
 
     step_length_m: float = 0.68
@@ -161,7 +166,7 @@ class GaitParams:
     lateral_sd_m: float = 0.01
     stance_roll_deg: float = 4.0
     heel_rise_sd: float = 0.15
-    foot_flat_sd: float = 0.3
+    foot_flat_sd: float = 0.0
     stance_roll_sd: float = 0.3
 
     def __post_init__(self) -> None:
