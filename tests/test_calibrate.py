@@ -425,6 +425,50 @@ def test_a_threshold_at_its_bound_after_both_annealings_keeps_the_mounts_default
         calibrate(sim[1], spec)
 
 
+@pytest.mark.slow
+def test_a_scale_at_its_bound_with_only_a_threshold_at_its_bound_in_the_fallback_holds_it(
+    sim, monkeypatch
+):
+    """The default annealing runs a scale to its bound, the fallback keeps every scale and
+    rate inside and runs only a threshold to its bound (cohort seed 0, C030): the
+    threshold is the undetermined value, held at the mount's default, and the rest is
+    fitted again, where the first error had been raised and no calibration written."""
+    import calib.calibrate.rounds as R
+    from calib.fit import DEFAULT_TEMPERATURES, FALLBACK_TEMPERATURES
+
+    real = R._fit_rounds
+    calls = []
+
+    def scale_then_threshold(setup, spec, temps):
+        calls.append(tuple(temps))
+        params = setup.problem.params
+        i = next(k for k, p in enumerate(params) if p.kind == "threshold")
+        if params[i].free and tuple(temps) == DEFAULT_TEMPERATURES:
+            j = next(k for k, p in enumerate(params) if p.kind == "scale")
+            raise R._AtBound("scale ran to its bound", index=j, kind="scale")
+        if params[i].free and tuple(temps) == FALLBACK_TEMPERATURES:
+            raise R._AtBound(f"{params[i].name} ran to its bound", index=i, kind="threshold")
+        return real(setup, spec, temps)
+
+    monkeypatch.setattr(R, "_fit_rounds", scale_then_threshold)
+    cal = calibrate(sim[1], CalibrationSpec({"mocap": 1.0}))
+    assert calls[:2] == [DEFAULT_TEMPERATURES, FALLBACK_TEMPERATURES]
+    params = cal.result.problem.params
+    i = next(k for k, p in enumerate(params) if p.kind == "threshold")
+    assert not params[i].free and "ran it to its bound" in params[i].reason
+    assert any(p.kind == "scale" and p.free for p in params) and cal.parity_max_mm < 5.0
+
+    def scale_then_rate(setup, spec, temps):  # a physical value in the fallback too
+        params = setup.problem.params
+        kind = "scale" if tuple(temps) == DEFAULT_TEMPERATURES else "fs"
+        j = next(k for k, p in enumerate(params) if p.kind == kind)
+        raise R._AtBound(f"{kind} ran to its bound", index=j, kind=kind)
+
+    monkeypatch.setattr(R, "_fit_rounds", scale_then_rate)
+    with pytest.raises(FitError, match="scale ran to its bound"):
+        calibrate(sim[1], CalibrationSpec({"mocap": 1.0}))
+
+
 def test_pivot_radius_is_fitted_only_across_wearers_who_share_devices(sim):
     """Which wearers get a fitted pivot radius (no fit, only the parameter set-up): the
     first wearer of a group linked by shared devices is the anchor."""

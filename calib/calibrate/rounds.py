@@ -562,6 +562,16 @@ def _fit_annealed(setup: Setup, spec: CalibrationSpec) -> Calibrated:
     except _AtBound as first:
         try:
             cal = _fit_rounds(setup, spec, FALLBACK_TEMPERATURES)
+        except _AtBound as second:
+            # The fallback kept every rate, scale and radius inside its range and ran
+            # only a threshold to its bound: a threshold the data do not determine, which
+            # the caller holds at the mount's default and refits (cohort seed 0, C030:
+            # the default annealing took the right threshold to 5 m/s^2 and the right
+            # scale to its bound 1.25, the fallback the threshold to 0.05 with the scale
+            # at 0.988; the first error had been raised, and no calibration written).
+            if first.kind != "threshold" and second.kind == "threshold":
+                raise second from None
+            raise first from None
         except FitError:
             raise first from None
         soft = ", ".join(f"{t:g}" for t in DEFAULT_TEMPERATURES)
