@@ -292,6 +292,29 @@ def match(imu_start, imu_end, ref: Reference) -> np.ndarray:
 # --------------------------------------------------------------------------- peers
 
 
+def xio_ahrs(fs_hz: float):
+    """``(imufusion.Bias, imufusion.Ahrs)`` as x-io's Gait-Tracking script sets them: NWU,
+    gain 0.5, gyroscope range 2000 deg/s, acceleration rejection 10 deg, no magnetometer,
+    5 s rejection timeout, at ``fs_hz``."""
+    import imufusion
+
+    bias = imufusion.Bias()
+    bias.set_settings(imufusion.BiasSettings(sample_rate=fs_hz))
+    ahrs = imufusion.Ahrs()
+    ahrs.set_settings(
+        imufusion.AhrsSettings(
+            sample_rate=fs_hz,
+            convention=imufusion.CONVENTION_NWU,
+            gain=0.5,
+            gyroscope_range=2000.0,
+            acceleration_rejection=10.0,
+            magnetic_rejection=0.0,
+            rejection_timeout=5.0,
+        )
+    )
+    return bias, ahrs
+
+
 def xio_gait_tracking(
     acc_m_s2: np.ndarray,
     gyr_rad_s: np.ndarray,
@@ -309,8 +332,6 @@ def xio_gait_tracking(
     ``delta_time``) when given, else ``1/fs_hz``. On the raw ``short_walk.csv`` (rows with
     a zero step skipped) this gives 81 mm, x-io's 82 mm.
     """
-    import imufusion
-
     n = acc_m_s2.shape[0]
     if time_s is not None:
         dt = np.diff(np.asarray(time_s, dtype=np.float64), prepend=time_s[0])
@@ -320,20 +341,7 @@ def xio_gait_tracking(
     g = STANDARD_GRAVITY_M_S2
     gyr = np.rad2deg(gyr_rad_s)
     acc = acc_m_s2 / g
-    bias = imufusion.Bias()
-    bias.set_settings(imufusion.BiasSettings(sample_rate=fs_hz))
-    ahrs = imufusion.Ahrs()
-    ahrs.set_settings(
-        imufusion.AhrsSettings(
-            sample_rate=fs_hz,
-            convention=imufusion.CONVENTION_NWU,
-            gain=0.5,
-            gyroscope_range=2000.0,
-            acceleration_rejection=10.0,
-            magnetic_rejection=0.0,
-            rejection_timeout=5.0,
-        )
-    )
+    bias, ahrs = xio_ahrs(fs_hz)
     a_e = np.empty((n, 3))
     steady = bool(np.all(dt == dt[0]))
     for k in range(n):
