@@ -28,7 +28,9 @@ with a reference:
 ``imufusion, runtime bias``
     imufusion's AHRS (as x-io's script sets it) on the rate less the runtime's bias;
 ``imufusion``
-    imufusion's AHRS with its own on-line bias: x-io's script's attitude.
+    imufusion's AHRS with its own on-line bias: x-io's script's attitude;
+``A + B``
+    both.
 
 It is a probe: no variant is an option of the runtime.
 """
@@ -151,14 +153,23 @@ VARIANTS = (
     "gated kp 1",
     "imufusion, runtime bias",
     "imufusion",
+    "bias: first rest + gated kp 0.5",
+    "bias: first rest + gated kp 1",
 )
 
 
 @contextlib.contextmanager
 def attitude(variant: str):
-    """The runtime with its bias or attitude filter swapped (module docstring)."""
+    """The runtime with its bias or attitude filter swapped (module docstring); ``A + B``
+    swaps both."""
     if variant not in VARIANTS:
         raise ValueError(f"unknown variant {variant!r}; choose from {', '.join(VARIANTS)}")
+    if " + " in variant:
+        with contextlib.ExitStack() as stack:
+            for part in variant.split(" + "):
+                stack.enter_context(attitude(part))
+            yield
+        return
     saved = (_process.estimate_orientation, _process.gyro_bias, _orientation.gyro_bias)
     original = _process.estimate_orientation
     if variant.startswith("bias"):
