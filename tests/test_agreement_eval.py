@@ -199,8 +199,9 @@ def _truth_rows(sim, ev):
 def test_reported_agreement_is_the_agreement_with_the_truth(mount):
     """The issue's "does not flatter itself": per leg, the evaluation's mean and SD of
     IMU minus reference within 0.5 mm of IMU minus the simulator's true stride (paper
-    preset, seed 0, the runtime's own strides). Measured: mean within 0.1 mm, SD within
-    0.31 mm (S01 right shank) and 0.04 mm (foot); the reference read at the IMU's own
+    preset, seed 0, the runtime's own strides). Measured with the stances varying from
+    stride to stride: mean within 0.06 mm, SD within 0.31 mm (H01's shanks) and 0.04 mm
+    (foot); before, 0.1 and 0.31 mm (S01 right shank); the reference read at the IMU's own
     instants, as before, was 1.5x too tight (reference minus truth SD 3-5 mm)."""
     sim = simulate_study("paper", seed=0, mount=mount, n_trials=6)
     ev = evaluate_study(sim.study)
