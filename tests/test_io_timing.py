@@ -230,6 +230,33 @@ def _clean_case(draw, max_n: int = 3000):
     return t, k, fs
 
 
+@pytest.mark.xfail(
+    strict=True,
+    reason="open: in 38 rows, most of the period's contrasts straddle the loss, and the"
+    " refinement reads it as a drift (period 1.8 % long, one sample found lost)",
+)
+def test_two_lost_in_a_short_recording_are_two():
+    """Found by the property below (hypothesis, 2026-12-25): 38 stamps at about 100.4 Hz,
+    jitter up to 0.36 periods, two samples lost after row 20, found as one: the level
+    windows are 9 rows, and 17 of the 21 contrasts the period's refinement takes straddle
+    the loss, so their mode reads it as a drift of the period. Tried and not kept:
+    skipping the refinement under six windows (this case passes, but the median step it
+    then keeps is noisier: 12 of 1500 simulated recordings of 40-120 rows fail, against 0
+    with the refinement, which fails 1 in 1500 over 40-3000 rows: a loss placed one row
+    late among many)."""
+    t = np.array(
+        [0.00173568, 0.01043078, 0.02040322, 0.0309922, 0.03838562, 0.05176487, 0.0607174]
+        + [0.07055545, 0.0784631, 0.09026504, 0.09886698, 0.11117359, 0.11848778]
+        + [0.1290565, 0.140493, 0.15172315, 0.16121667, 0.17149759, 0.18033517]
+        + [0.18970907, 0.20087704, 0.22967792, 0.24071138, 0.25036732, 0.25830168]
+        + [0.26825191, 0.27831634, 0.28813678, 0.29919146, 0.30994788, 0.31848607]
+        + [0.33000449, 0.34142254, 0.34942179, 0.35860072, 0.3689254, 0.37937965]
+        + [0.3881391]
+    )
+    pos, miss = find_lost_samples(t)
+    assert pos.tolist() == [21] and miss.tolist() == [2]
+
+
 @PROPS
 @given(case=_clean_case())
 def test_property_inserted_samples_are_exactly_the_removed_ones(case):
