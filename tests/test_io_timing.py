@@ -230,20 +230,15 @@ def _clean_case(draw, max_n: int = 3000):
     return t, k, fs
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="open: in 38 rows, most of the period's contrasts straddle the loss, and the"
-    " refinement reads it as a drift (period 1.8 % long, one sample found lost)",
-)
 def test_two_lost_in_a_short_recording_are_two():
     """Found by the property below (hypothesis, 2026-12-25): 38 stamps at about 100.4 Hz,
-    jitter up to 0.36 periods, two samples lost after row 20, found as one: the level
-    windows are 9 rows, and 17 of the 21 contrasts the period's refinement takes straddle
-    the loss, so their mode reads it as a drift of the period. Tried and not kept:
-    skipping the refinement under six windows (this case passes, but the median step it
-    then keeps is noisier: 12 of 1500 simulated recordings of 40-120 rows fail, against 0
-    with the refinement, which fails 1 in 1500 over 40-3000 rows: a loss placed one row
-    late among many)."""
+    jitter up to 0.36 periods, two samples lost after row 20, had been found as one: the
+    level windows are 9 rows, and 17 of the 21 contrasts the period's refinement takes
+    straddle the loss, so their mode read it as a drift (the period 1.8 % long). Under six
+    windows the unrefined period is tried too and the better-fitting losses kept. (Only
+    skipping the refinement there fixed this case but failed 12 of 1500 simulated
+    recordings of 40-120 rows, against 0; the two starts together fail the same 7 of 4500
+    as the refinement alone.)"""
     t = np.array(
         [0.00173568, 0.01043078, 0.02040322, 0.0309922, 0.03838562, 0.05176487, 0.0607174]
         + [0.07055545, 0.0784631, 0.09026504, 0.09886698, 0.11117359, 0.11848778]

@@ -558,6 +558,10 @@ def _refine_period(t: np.ndarray, period: float) -> tuple[float, _Scheme]:
     return period, scheme
 
 
+#: Under this many level windows of rows, :func:`_detect` also tries the unrefined period.
+_SHORT_WINDOWS = 6
+
+
 def _detect(t: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, float, int]:
     """Lost samples and the period of strictly increasing stamps.
 
@@ -565,9 +569,25 @@ def _detect(t: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, float, int]:
     Huber line through the stamps against their sample index, iterated until the lost
     samples found on it no longer change (at most four rounds).
     """
+    first = _initial_period(t)
+    period, scheme = _refine_period(t, first)
+    out = _detect_from(t, period, scheme)
+    if t.size < _SHORT_WINDOWS * scheme.w and period != first:
+        # few rows: a loss can dominate the contrasts the refinement reads its drift from
+        # (see _refine_period), and the first period is noisy; keep whichever of the two
+        # starts leaves the lost samples that fit the stamps best (the smaller spread of
+        # the line's residuals)
+        other = _detect_from(t, first, scheme)
+        if other[5] < out[5]:
+            out = other
+    return out[:5]
+
+
+def _detect_from(t: np.ndarray, period: float, scheme: _Scheme):
+    """:func:`_detect` from ``period``; also returns the robust SD of the line's residuals
+    (periods) for the lost samples found."""
     n = t.size
     rows = np.arange(n, dtype=np.float64)
-    period, scheme = _refine_period(t, _initial_period(t))
     found: tuple[np.ndarray, np.ndarray] | None = None
     offset = float(t[0])
     for _ in range(4):
@@ -581,7 +601,7 @@ def _detect(t: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, float, int]:
             k += np.cumsum(shift)
         k0, t0 = k.mean(), t.mean()
         # a few reweightings suffice here: the period only has to hold over a few windows
-        a, b, _, _ = _huber_line(k - k0, t - t0, max_iter=8)
+        a, b, r, _ = _huber_line(k - k0, t - t0, max_iter=8)
         period, offset = float(b), float(t0 + a - b * k0)
         same = found is not None and np.array_equal(found[0], pos) and np.array_equal(found[1], cnt)
         found = (pos, cnt)
@@ -591,7 +611,8 @@ def _detect(t: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, float, int]:
         if same or drift < 0.01:
             break
     assert found is not None and scheme is not None
-    return found[0], found[1], period, offset, scheme.w
+    spread = 1.4826 * float(np.median(np.abs(r - np.median(r)))) / period
+    return found[0], found[1], period, offset, scheme.w, spread
 
 
 def find_lost_samples(time_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
