@@ -152,7 +152,7 @@ def _other(side: str) -> str:
 
 def _jitter(rng: np.random.Generator, sd: float, n: int, floor: float) -> np.ndarray:
     """``n`` factors ``1 + sd z`` (z standard normal) within ``[floor, 2 - floor]``; ones,
-    and no draw, when ``sd`` is 0."""
+    and no draw, when ``sd`` is 0 (so that a preset with the jitter off draws as before)."""
     if sd <= 0.0:
         return np.ones(n)
     return np.clip(1.0 + sd * rng.standard_normal(n), floor, 2.0 - floor)
@@ -227,8 +227,7 @@ def plan_walk(subject: SubjectParams, config: TrialConfig, rng: np.random.Genera
         leg = leg_of(k)
         g = gp[leg]
         heel_rise = (g.stance_fraction - g.heel_off_fraction) * t_k[i]
-        if g.heel_rise_sd > 0.0:  # drawn only when on: at 0 the streams are as before
-            heel_rise *= float(np.clip(1.0 + g.heel_rise_sd * rng.standard_normal(), 0.5, 1.5))
+        heel_rise *= float(_jitter(rng, g.heel_rise_sd, 1, 0.5)[0])
         if k == 1:
             ho[i] = t0 + INIT_HEEL_RISE_DELAY_S
             to[i] = ho[i] + 0.8 * heel_rise
