@@ -19,6 +19,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from pipeline.clipping import restore_clipped
 from pipeline.constants import GRAVITY_M_S2
 from pipeline.errors import FitError
 from pipeline.orientation import gyro_bias, initial_rest, start_quaternion
@@ -110,6 +111,8 @@ def build_leg(
             " of 5 s or more inside it); the fit handles one bout per recording: cut the"
             " recording at the rest, or check the stationary threshold"
         )
+    # as pipeline.process.process_leg: the gyroscope's clipped peaks restored
+    gyr_rad_s = restore_clipped(gyr_rad_s, fs_hz)
     mag_ext, edges = magnitude_buffer(acc_m_s2, fs_hz, N, params.filter_edge)
     acc = np.tile([0.0, 0.0, GRAVITY_M_S2], (N, 1))
     acc[:n] = acc_m_s2

@@ -14,6 +14,14 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .clipping import (
+    FULL_SCALES_DEG_S,
+    FULL_SCALES_G,
+    SATURATION_ACC_M_S2,
+    SATURATION_GYR_RAD_S,
+    clipped,
+    restore_clipped,
+)
 from .constants import DEG2RAD, STANDARD_GRAVITY_M_S2
 from .errors import InputError
 from .events import acc_magnitude_feature, initial_contacts, jerkage
@@ -36,62 +44,6 @@ __all__ = [
     "clipped",
     "quantile_linear",
 ]
-
-#: Sensor ranges of the seed's bracelets (x-OSC: +-16 g, +-2000 deg/s); samples within
-#: 0.5 % of them count as saturated, as do samples at a ceiling found in the data
-#: (:func:`clipped`).
-SATURATION_ACC_M_S2 = 16.0 * STANDARD_GRAVITY_M_S2
-SATURATION_GYR_RAD_S = 2000.0 * DEG2RAD
-
-#: Within this share of an axis's largest magnitude a sample is at its ceiling.
-CLIP_TOLERANCE = 0.005
-
-#: Full-scale ranges that IMUs are sold with: accelerometers in g, gyroscopes in deg/s.
-FULL_SCALES_G = (2.0, 4.0, 8.0, 16.0, 24.0, 32.0, 64.0)
-FULL_SCALES_DEG_S = (125.0, 250.0, 300.0, 500.0, 1000.0, 2000.0, 4000.0)
-#: A ceiling this close to a full scale (as shares of it) is that range: calibrated
-#: output clips a little off the nominal range (the pyshoe gyroscope, +-500 deg/s, at
-#: about 523 deg/s; the x-IMU accelerometer, +-8 g, at 7.99 g and 7.84 g).
-FULL_SCALE_BAND = (-0.03, 0.06)
-
-
-def clipped(
-    x: np.ndarray,
-    fs_hz: float,
-    full_scales: tuple[float, ...],
-    unit: float = 1.0,
-    stated: float | None = None,
-) -> np.ndarray:
-    """``(n,)`` bool: samples at a sensor's ceiling on some axis of ``x`` ``(n, 3)``.
-
-    A recording does not say its sensor's range, and real ones clip below the seed's
-    bracelets' +-16 g and +-2000 deg/s. An axis (each sign apart) clips at its largest
-    magnitude ``top`` when that is reached (within :data:`CLIP_TOLERANCE`) at least three
-    times at least 0.1 s apart (a natural peak does not repeat to 0.5 % across strides,
-    a ceiling does) and ``top`` lies within :data:`FULL_SCALE_BAND` of one of
-    ``full_scales`` (in units of ``unit``, e.g. g in m/s^2); its samples within
-    :data:`CLIP_TOLERANCE` of ``top`` are then clipped. Samples within 0.5 % of a
-    ``stated`` range (the seed's bracelets', in the units of ``x``) count in any case.
-    """
-    out = np.zeros(x.shape[0], dtype=bool)
-    gap = max(1, int(round(0.1 * fs_hz)))
-    scales = np.asarray(full_scales, dtype=np.float64) * unit
-    # per column: numpy's reductions over axis 0 of an (n, 3) array are several times
-    # slower than over its strided columns (the values are the same)
-    hi = np.array([x[:, ax].max() for ax in range(x.shape[1])])
-    lo = np.array([x[:, ax].min() for ax in range(x.shape[1])])
-    for ax in range(x.shape[1]):
-        for sgn, top in ((1.0, float(hi[ax])), (-1.0, float(-lo[ax]))):
-            rel = top / scales - 1.0
-            if top <= 0 or not ((rel >= FULL_SCALE_BAND[0]) & (rel <= FULL_SCALE_BAND[1])).any():
-                continue
-            at = sgn * x[:, ax] >= (1 - CLIP_TOLERANCE) * top
-            starts = runs(at)[:, 0]
-            if starts.size and 1 + int((np.diff(starts) > gap).sum()) >= 3:
-                out |= at
-    if stated is not None and max(hi.max(), -lo.min()) >= (1 - CLIP_TOLERANCE) * stated:
-        out |= (np.abs(x) >= (1 - CLIP_TOLERANCE) * stated).any(axis=1)
-    return out
 
 
 class LegResult(NamedTuple):
@@ -533,14 +485,29 @@ def process_leg(
     across the gap). A shorter gap over :data:`GAP_BOUT_S` ends its bout
     (:func:`split_at_gaps`). Both are reported in ``warnings``.
     """
+    gyr_clipped = clipped(gyr_rad_s, fs_hz, FULL_SCALES_DEG_S, DEG2RAD, SATURATION_GYR_RAD_S)
+    if gyr_clipped.any():
+        gyr_rad_s = restore_clipped(gyr_rad_s, fs_hz)
+    else:
+        gyr_clipped = None
+    args = (fs_hz, params, inserted, ic_feature, bout_rest_s, turn_deg, gyr_clipped)
     pieces = _pieces(inserted, fs_hz, acc_m_s2.shape[0])
     if pieces is None:
-        return _process_piece(
-            acc_m_s2, gyr_rad_s, fs_hz, params, inserted, ic_feature, bout_rest_s, turn_deg
+        res = _process_piece(acc_m_s2, gyr_rad_s, *args)
+    else:
+        res = _join_pieces(pieces, acc_m_s2, gyr_rad_s, *args)
+    if gyr_clipped is not None:
+        k = int(runs(gyr_clipped).shape[0])
+        note = (
+            f"the gyroscope clipped at its range in {k} run(s) of samples"
+            f" ({int(gyr_clipped.sum())} samples, first at sample"
+            f" {int(np.argmax(gyr_clipped))}): their peaks were restored from the samples"
+            " either side (pipeline.clipping.restore_clipped), which gives back about two"
+            " thirds of the lost angle; strides across them are flagged gyro_saturated"
+            " and left out of means; a sensor set to a wider range avoids it"
         )
-    return _join_pieces(
-        pieces, acc_m_s2, gyr_rad_s, fs_hz, params, inserted, ic_feature, bout_rest_s, turn_deg
-    )
+        res = res._replace(warnings=(note, *res.warnings))
+    return res
 
 
 def _pieces(inserted, fs_hz: float, n: int) -> list[tuple[int, int]] | None:
@@ -556,7 +523,16 @@ def _pieces(inserted, fs_hz: float, n: int) -> list[tuple[int, int]] | None:
 
 
 def _join_pieces(
-    pieces, acc_m_s2, gyr_rad_s, fs_hz, params, inserted, ic_feature, bout_rest_s, turn_deg
+    pieces,
+    acc_m_s2,
+    gyr_rad_s,
+    fs_hz,
+    params,
+    inserted,
+    ic_feature,
+    bout_rest_s,
+    turn_deg,
+    gyr_clipped,
 ) -> LegResult:
     """Each piece processed on its own, the results joined on the leg's sample axis."""
     n = acc_m_s2.shape[0]
@@ -587,6 +563,7 @@ def _join_pieces(
                 ic_feature,
                 bout_rest_s,
                 turn_deg,
+                None if gyr_clipped is None else gyr_clipped[a:b],
             )
         except InputError as exc:
             warnings.append(f"samples {a}-{b}: this piece was skipped: {exc}")
@@ -631,7 +608,7 @@ def _join_pieces(
 
 
 def _process_piece(
-    acc_m_s2, gyr_rad_s, fs_hz, params, inserted, ic_feature, bout_rest_s, turn_deg
+    acc_m_s2, gyr_rad_s, fs_hz, params, inserted, ic_feature, bout_rest_s, turn_deg, gyr_clipped
 ) -> LegResult:
     n = acc_m_s2.shape[0]
     if n < 2 * max(1, int(fs_hz)):
@@ -706,7 +683,6 @@ def _process_piece(
         bout_edges.append(e)
     ic_all = np.concatenate(contacts) if contacts else np.zeros(0, dtype=np.int64)
     sat_acc = clipped(acc_m_s2, fs_hz, FULL_SCALES_G, STANDARD_GRAVITY_M_S2, SATURATION_ACC_M_S2)
-    sat_gyr = clipped(gyr_rad_s, fs_hz, FULL_SCALES_DEG_S, DEG2RAD, SATURATION_GYR_RAD_S)
     strides = extract_strides(
         position,
         ic_all,
@@ -718,7 +694,7 @@ def _process_piece(
         open_end=open_end,
         inserted=inserted,
         saturated=sat_acc if sat_acc.any() else None,
-        gyro_saturated=sat_gyr if sat_gyr.any() else None,
+        gyro_saturated=gyr_clipped,
         yaw_rad=yaw,
         turn_deg=turn_deg,
         bout_edges=np.asarray(bout_edges[:-1], dtype=np.int64),
