@@ -110,8 +110,10 @@ FLAG_VOCABULARY = tuple(FLAGS)
 #: (-1.4 to +0.8 % when cut at 70 %), so ``saturated`` stays in; a gyroscope clipped for
 #: a few samples lengthens them by +0.1 to +3.0 % per recording, never shorter (up to
 #: +7 % when cut at 70 %), and on the pyshoe walks, whose gyroscope clips at about
-#: 523 deg/s, strides flagged ``gyro_saturated`` read 0.7 to 3.0 % longer than the
-#: unclipped ones of the same walk, so ``gyro_saturated`` is left out.
+#: 523 deg/s, strides flagged ``gyro_saturated`` read 0.4 to 2.4 % longer than the
+#: unclipped ones of the same walk even with the clipped peaks restored
+#: (:func:`pipeline.clipping.restore_clipped`; 0.6 to 2.9 % without), so
+#: ``gyro_saturated`` is left out.
 KEPT_IN_MEANS: frozenset[str] = frozenset({"saturated"})
 
 #: Flags that say where in a walk a stride lies, not that its length is wrong: such
