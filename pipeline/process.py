@@ -354,8 +354,12 @@ def estimate_pivot_vector(
         n_kept = np.maximum(np.add.reduceat(keep, first), 1.0)
         fc = f - (np.add.reduceat(keep[:, None] * f, first) / n_kept[:, None])[seg]
         ac = a - (np.add.reduceat(keep[:, None, None] * a, first) / n_kept[:, None, None])[seg]
-        ata = np.einsum("n,nji,njk->ik", keep, ac, ac)
-        atb = np.einsum("n,nji,nj->i", keep, ac, fc)
+        # the normal equations over the kept samples' rows (keep is 0 or 1): a matrix
+        # product, not a three-operand einsum (which numpy loops over one sample at a time)
+        kept = keep > 0
+        ak = ac[kept].reshape(-1, 3)
+        ata = ak.T @ ak
+        atb = ak.T @ fc[kept].reshape(-1)
         lam, vec = np.linalg.eigh(ata)  # ascending
         proj = vec.T @ atb
         ok = lam > (PIVOT_RCOND**2) * lam[-1]
