@@ -32,6 +32,11 @@ with a reference:
 ``A + B``
     both.
 
+Beside the strides, two checks that need no reference (:func:`reference_free`): the
+pyshoe walks' loop closures (summed) and the vertical drift of the level foot walks
+without a stride reference (gaitmap's healthy walk, the x-IMU straight line), so that a
+variant that closes the x-io loop is also seen on walks that nobody tuned to.
+
 It is a probe: no variant is an option of the runtime.
 """
 
@@ -235,9 +240,29 @@ def run(data: Path, variants=VARIANTS) -> pd.DataFrame:
                 "pyshoe %": _pooled(table, "pyshoe-vicon"),
                 "neura feet straight %": _pooled(table, "neura-sparse-sample (foot) straight"),
                 "neura shanks straight %": _pooled(table, "neura-sparse-sample (shank) straight"),
+                **reference_free(table),
             }
         )
     return pd.DataFrame(out)
+
+
+#: The foot recordings without a stride reference that are level walks (their vertical
+#: drift should be 0): ``(dataset, recording)``.
+LEVEL_WALKS = (("gaitmap-healthy", "left"), ("gaitmap-healthy", "right"), ("ximu", "straightLine"))
+
+
+def reference_free(table: pd.DataFrame) -> dict:
+    """Two checks that need no reference: the ten pyshoe walks' loop closures summed (each
+    walk ends within 0.1 m of where it started) and the level walks' vertical drift
+    (:data:`LEVEL_WALKS`, absolute values summed), mm."""
+    rt = table[table.method == RR.RUNTIME_DEFAULT]
+    loops = rt[(rt.dataset == "pyshoe-vicon") & (rt.recording != "ALL")].loop_mm
+    level = [rt[(rt.dataset == d) & (rt.recording == r)].vdrift_mm for d, r in LEVEL_WALKS]
+    drift = [abs(float(v.iloc[0])) for v in level if len(v)]
+    return {
+        "pyshoe loops mm": round(float(loops.sum())) if len(loops) else np.nan,
+        "level drift mm": round(sum(drift)) if drift else np.nan,
+    }
 
 
 def main(argv=None) -> int:

@@ -83,3 +83,23 @@ def test_on_the_xio_loop_a_gated_correction_in_motion_lowers_the_climb():
         _, _, gated_vertical = E.xio_loop_mm(SHARED_DATA)
     assert vertical > 100.0  # the runtime's loop climbs (measured 158 mm)
     assert gated_vertical < vertical - 20.0  # measured 123 mm
+
+
+def test_reference_free_sums_the_pyshoe_loops_and_the_level_walks_drift():
+    import pandas as pd
+
+    rt = E.RR.RUNTIME_DEFAULT
+    rows = [
+        ("pyshoe-vicon", "a", rt, 100.0, np.nan),
+        ("pyshoe-vicon", "b", rt, 50.0, np.nan),
+        ("pyshoe-vicon", "ALL", rt, np.nan, np.nan),
+        ("pyshoe-vicon", "a", "gaitmap RTS-Kalman", 7.0, np.nan),
+        ("gaitmap-healthy", "left", rt, np.nan, -300.0),
+        ("gaitmap-healthy", "right", rt, np.nan, 200.0),
+        ("ximu", "straightLine", rt, np.nan, -10.0),
+        ("ximu", "spiralStairs", rt, np.nan, 5000.0),  # stairs: not a level walk
+    ]
+    table = pd.DataFrame(rows, columns=["dataset", "recording", "method", "loop_mm", "vdrift_mm"])
+    assert E.reference_free(table) == {"pyshoe loops mm": 150, "level drift mm": 510}
+    empty = E.reference_free(table[table.dataset == "ximu"].iloc[1:])
+    assert np.isnan(empty["pyshoe loops mm"]) and np.isnan(empty["level drift mm"])
