@@ -34,6 +34,8 @@ __all__ = [
     "FULL_SCALES_DEG_S",
     "FULL_SCALE_BAND",
     "RESTORE_NEIGHBOURS",
+    "RESTORE_MAX_S",
+    "RESTORE_MAX_GAIN",
     "clipped",
     "ceilings",
     "restore_clipped",
@@ -61,6 +63,13 @@ FULL_SCALE_BAND = (-0.03, 0.06)
 #: the lost angle on one walk and 67, 56 and 37 % on another; 3 is kept for noise (a
 #: quadratic through 4 samples follows their noise).
 RESTORE_NEIGHBOURS = 3
+#: A run at the ceiling longer than this (s) is left as it is (a sensor stuck at its range:
+#: a swing's rate peak spends well under 0.25 s above half its height), and no restored
+#: sample exceeds :data:`RESTORE_MAX_GAIN` times the ceiling. The pyshoe walks' clipped
+#: runs last 5 samples (median) and 11 at most (55 ms), their restored peaks 1.05 (median)
+#: to 1.40 times the ceiling.
+RESTORE_MAX_S = 0.25
+RESTORE_MAX_GAIN = 2.0
 
 
 def ceilings(
@@ -124,8 +133,10 @@ def restore_clipped(
 
     Every run of samples at a ceiling gets the least-squares quadratic through the
     ``neighbours`` samples before it and after it; a sample takes the quadratic where
-    that lies beyond the ceiling (a peak is never lowered). A run at either end of the
-    recording, without neighbours on both sides, is left as it is. Returns ``x`` itself
+    that lies beyond the ceiling (a peak is never lowered), at most
+    :data:`RESTORE_MAX_GAIN` times the ceiling. A run at either end of the recording,
+    without neighbours on both sides, or longer than :data:`RESTORE_MAX_S`, is left as it
+    is. Returns ``x`` itself
     (not a copy) when nothing clips. The defaults are the gyroscope's (rad/s); the
     accelerometer's clipping at a heel strike is an impact, not a smooth peak, and is
     not restored.
@@ -136,13 +147,14 @@ def restore_clipped(
     out = np.array(x, dtype=np.float64, copy=True)
     n = x.shape[0]
     k = int(neighbours)
+    longest = max(1, int(round(RESTORE_MAX_S * fs_hz)))
     for ax, sgn, top in found:
         v = sgn * x[:, ax]
         for s, e in runs(v >= (1 - CLIP_TOLERANCE) * top):
-            if s < k or e + k > n:
+            if s < k or e + k > n or e - s > longest:
                 continue
             t = np.r_[np.arange(s - k, s), np.arange(e, e + k)] - s
             c = np.polyfit(t, v[t + s], 2)
-            fit = np.polyval(c, np.arange(e - s))
+            fit = np.minimum(np.polyval(c, np.arange(e - s)), RESTORE_MAX_GAIN * top)
             out[s:e, ax] = sgn * np.maximum(fit, v[s:e])
     return out

@@ -122,3 +122,20 @@ def test_the_twin_integrates_the_restored_rate(narrow_range_walk):
     n = leg.n_samples
     np.testing.assert_array_equal(data.gyr_rad_s[:n], restore_clipped(leg.gyr_rad_s, fs))
     assert not np.array_equal(data.gyr_rad_s[:n], leg.gyr_rad_s)
+
+
+def test_a_sensor_stuck_at_its_range_is_not_extrapolated():
+    g = _peaks()
+    cut = np.clip(g, -300 * DEG2RAD, 300 * DEG2RAD)
+    stuck = cut.copy()
+    stuck[520:640, 1] = stuck[:, 1].max()  # 120 samples (0.6 s) at the ceiling
+    out = restore_clipped(stuck, FS)
+    np.testing.assert_array_equal(out[520:640, 1], stuck[520:640, 1])
+    np.testing.assert_allclose(out[:400], g[:400], atol=1e-9)  # the peaks before: restored
+
+
+def test_a_restored_peak_is_capped_at_twice_the_ceiling():
+    g = _peaks(height_deg_s=3000.0, width=20)  # a run of 0.19 s; the parabola: 3000 deg/s
+    cut = np.clip(g, -300 * DEG2RAD, 300 * DEG2RAD)
+    out = restore_clipped(cut, FS)
+    assert out[:, 1].max() == pytest.approx(2 * cut[:, 1].max())
