@@ -176,6 +176,8 @@ class Calibration:
                 changes[k] = leg[k].value
             elif k in default:
                 changes[k] = default[k].value
+        if "stationary_threshold_m_s2" in changes:
+            changes["threshold_raise"] = False  # a fitted threshold is used as it is
         return base.replace(**changes), notes
 
 

@@ -45,7 +45,7 @@ __all__ = [
 _LEG = LegParams()
 
 #: The :class:`~pipeline.params.LegParams` fields that depend on where the IMU is worn.
-MOUNT_FIELDS = ("zupt", "stationary_threshold_m_s2", "ahrs", "pivot_radius_m")
+MOUNT_FIELDS = ("zupt", "stationary_threshold_m_s2", "threshold_raise", "ahrs", "pivot_radius_m")
 
 #: Each mount's algorithm defaults (every field of :data:`MOUNT_FIELDS`). The stance
 #: update follows the mount; the threshold, AHRS and pivot radius are LegParams' defaults
@@ -56,6 +56,8 @@ MOUNT_DEFAULTS: Mapping[str, Mapping[str, object]] = MappingProxyType(
             {
                 "zupt": "pivot",
                 "stationary_threshold_m_s2": _LEG.stationary_threshold_m_s2,
+                # raised for a recording whose stances need it (pipeline.threshold)
+                "threshold_raise": True,
                 "ahrs": _LEG.ahrs,
                 # estimated per bout from the recording (sensors sit 0.10-0.30 m up)
                 "pivot_radius_m": None,
@@ -65,6 +67,7 @@ MOUNT_DEFAULTS: Mapping[str, Mapping[str, object]] = MappingProxyType(
             {
                 "zupt": "plain",
                 "stationary_threshold_m_s2": _LEG.stationary_threshold_m_s2,
+                "threshold_raise": True,
                 "ahrs": _LEG.ahrs,
                 "pivot_radius_m": _LEG.pivot_radius_m,
             }
@@ -78,6 +81,7 @@ SEED_SETTINGS: Mapping[str, object] = MappingProxyType(
     {
         "zupt": "plain",
         "stationary_threshold_m_s2": DEFAULT_THRESHOLD_M_S2,
+        "threshold_raise": False,
         "ahrs": "mahony",
         "pivot_radius_m": _LEG.pivot_radius_m,
     }
@@ -155,16 +159,23 @@ class MountSettings:
         self.params(DEFAULT_MOUNT)  # LegParams refuses a value that is not one
 
     def given(self) -> dict[str, object]:
-        """The options given explicitly, by LegParams field."""
+        """The options given explicitly, by LegParams field (a threshold given is used
+        as it is: ``threshold_raise`` off)."""
         names = ("zupt", "stationary_threshold_m_s2", "ahrs", "filter_edge")
-        return {k: getattr(self, k) for k in names if getattr(self, k) is not None}
+        out: dict[str, object] = {
+            k: getattr(self, k) for k in names if getattr(self, k) is not None
+        }
+        if self.stationary_threshold_m_s2 is not None:
+            out["threshold_raise"] = False
+        return out
 
     def params(self, mount: str, base: LegParams = _LEG) -> LegParams:
         """The settings of a leg worn on ``mount`` (``base`` gives the rest)."""
         return mount_params(mount, base, defaults=self.defaults).replace(**self.given())
 
     def to_json(self) -> dict[str, object]:
-        return {"defaults": self.defaults, **self.given()}
+        given = {k: v for k, v in self.given().items() if k != "threshold_raise"}
+        return {"defaults": self.defaults, **given}
 
 
 def leg_settings(base: LegParams | MountSettings, mount: str) -> LegParams:

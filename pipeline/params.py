@@ -37,6 +37,11 @@ class LegParams:
     ----------
     stationary_threshold_m_s2:
         Stance when the filtered acceleration-magnitude deviation is below this.
+    threshold_raise:
+        Raise the threshold for a recording whose gait cycles' quietest samples lie
+        above it (:func:`pipeline.threshold.raised_threshold`), never lower it. On for
+        each mount's defaults (:mod:`pipeline.mounts`); off here, for a threshold given
+        explicitly (``--threshold``, a calibration) and for the seed's settings.
     stationary_gyr_rad_s:
         Stance also needs the filtered angular rate (``|omega - bias|``, low-passed as
         the acceleration) below this; ``None``: the acceleration alone (the seed's rule).
@@ -108,6 +113,7 @@ class LegParams:
     """
 
     stationary_threshold_m_s2: float = DEFAULT_THRESHOLD_M_S2
+    threshold_raise: bool = False
     stationary_gyr_rad_s: float | None = 80.0 * DEG2RAD
     fs_effective_hz: float | None = None
     scale: float = 1.0

@@ -31,6 +31,7 @@ from .params import DEFAULTS, LegParams
 from .quaternion import rotate
 from .stance import detect_stance, detect_still, runs
 from .strides import TURN_DEG, Strides, extract_strides, stride_points, swing_interior
+from .threshold import raised_threshold
 
 __all__ = [
     "LegResult",
@@ -43,6 +44,7 @@ __all__ = [
     "SATURATION_GYR_RAD_S",
     "clipped",
     "quantile_linear",
+    "stance_threshold",
 ]
 
 
@@ -65,6 +67,10 @@ class LegResult(NamedTuple):
     """``(n,)`` bool: the inside of each stride's swing, where the stance detector's
     runs are not zero-velocity periods (:func:`pipeline.strides.swing_interior`);
     ``stance`` is without them."""
+    stationary_threshold_m_s2: float | None = None
+    """The stance threshold used: the settings' own, or raised for this recording
+    (:mod:`pipeline.threshold`; the largest where the pieces of a split recording
+    differ)."""
 
 
 def still_samples(
@@ -93,6 +99,22 @@ def stance_signals(
     return stance, info.magnitude_m_s2, info.rate_rad_s
 
 
+def stance_threshold(
+    acc_m_s2: np.ndarray, gyr_rad_s: np.ndarray, fs_hz: float, p: LegParams, inserted=None
+) -> float:
+    """The threshold (m/s^2) :func:`process_leg` decides stance at on this recording (one
+    piece: no gap that splits it): ``p``'s own, or raised where ``p.threshold_raise``
+    and the recording's stances need it (:mod:`pipeline.threshold`)."""
+    if not p.threshold_raise:
+        return float(p.stationary_threshold_m_s2)
+    if clipped(gyr_rad_s, fs_hz, FULL_SCALES_DEG_S, DEG2RAD, SATURATION_GYR_RAD_S).any():
+        gyr_rad_s = restore_clipped(gyr_rad_s, fs_hz)
+    _, _, _, info = _stance_of(acc_m_s2, gyr_rad_s, fs_hz, p, inserted)
+    return float(
+        p.stationary_threshold_m_s2 if info.threshold_m_s2 is None else info.threshold_m_s2
+    )
+
+
 def _stance_of(acc_m_s2, gyr_rad_s, fs_hz, params: LegParams, inserted):
     """``(still, gyroscope bias, stance, StanceInfo)``: the still samples (none in a filled
     gap), the bias from them, and stance gated on the rate about that bias."""
@@ -100,10 +122,11 @@ def _stance_of(acc_m_s2, gyr_rad_s, fs_hz, params: LegParams, inserted):
     if inserted is not None and inserted.any():
         still = still & ~inserted  # a filled gap is not a rest: no bias from it
     bias = gyro_bias(gyr_rad_s, still)
+    thr = params.stationary_threshold_m_s2
     stance, info = detect_stance(
         acc_m_s2,
         fs_hz,
-        params.stationary_threshold_m_s2,
+        thr,
         hp_cutoff_hz=params.hp_cutoff_hz,
         lp_cutoff_hz=params.lp_cutoff_hz,
         edge=params.filter_edge,
@@ -111,6 +134,13 @@ def _stance_of(acc_m_s2, gyr_rad_s, fs_hz, params: LegParams, inserted):
         gyr_threshold_rad_s=params.stationary_gyr_rad_s,
         gyr_bias_rad_s=bias,
     )
+    if params.threshold_raise:
+        up = raised_threshold(info.magnitude_m_s2, gyr_rad_s - bias, fs_hz, thr)
+        if up.raised:
+            stance = info.magnitude_m_s2 < up.threshold_m_s2
+            if info.rate_rad_s is not None:
+                stance &= info.rate_rad_s < params.stationary_gyr_rad_s
+            info = info._replace(threshold_m_s2=up.threshold_m_s2, raised=up)
     return still, bias, stance, info
 
 
@@ -545,7 +575,7 @@ def _join_pieces(
     stance = np.zeros(n, dtype=bool)
     swing = np.zeros(n, dtype=bool)
     feature = np.zeros(n)
-    contacts, bouts, pivots, strides = [], [], [], []
+    contacts, bouts, pivots, strides, thresholds = [], [], [], [], []
     offset = np.zeros(3)
     prev_end = 0
     for a, b in pieces:
@@ -582,6 +612,7 @@ def _join_pieces(
         bouts.append(r.bouts + a)
         pivots.extend(r.pivot_r_m)
         strides.append((a, r.strides))
+        thresholds.append(r.stationary_threshold_m_s2)
         warnings.extend(f"in the piece at samples {a}-{b}: {w}" for w in r.warnings)
     if not strides:
         raise InputError(
@@ -608,6 +639,7 @@ def _join_pieces(
         tuple(warnings),
         tuple(pivots),
         swing,
+        max(t for t in thresholds),
     )
 
 
@@ -621,11 +653,22 @@ def _process_piece(
             " at least two strides are needed"
         )
     still, bias_all, stance, sinfo = _stance_of(acc_m_s2, gyr_rad_s, fs_hz, params, inserted)
+    thr = params.stationary_threshold_m_s2
     warnings = []
+    if sinfo.raised is not None:
+        up = sinfo.raised
+        thr = up.threshold_m_s2
+        warnings.append(
+            f"stance threshold raised from {params.stationary_threshold_m_s2:.3g} to"
+            f" {thr:.3g} m/s^2 for this recording: in {up.n_above} of {up.n_cycles} gait"
+            f" cycles ({up.period_s:.2f} s) the stance signal never fell below"
+            f" {params.stationary_threshold_m_s2:.3g} (a busy stance: fast walking, a loose"
+            " strap); --threshold sets one to use as it is"
+        )
     if not stance.any():
         raise InputError(
             f"no stance detected (filtered |a| deviation never below "
-            f"{params.stationary_threshold_m_s2:.3g} m/s^2); raise stationary_threshold_m_s2 "
+            f"{thr:.3g} m/s^2); raise stationary_threshold_m_s2 "
             "or check the units of the acceleration"
         )
     if max(sinfo.edge_deviation_m_s2) > 1.0:
@@ -714,4 +757,5 @@ def _process_piece(
         tuple(warnings),
         tuple(pivots),
         swing,
+        float(thr),
     )

@@ -144,6 +144,11 @@ class StanceInfo(NamedTuple):
     rate_rad_s: np.ndarray | None = None
     """The filtered angular rate that was thresholded, ``(n,)``, where the rate gates
     stance (:func:`filtered_rate`), else None."""
+    threshold_m_s2: float | None = None
+    """Where not None, the threshold the stance was decided at instead of the one asked
+    for (:mod:`pipeline.threshold`)."""
+    raised: object | None = None
+    """Where the threshold was raised, :class:`pipeline.threshold.Raise`."""
 
 
 def filtered_magnitude(

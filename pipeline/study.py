@@ -415,7 +415,11 @@ def trials_table(
                 ),
                 "fs_used_hz": leg.fs_hz,
                 "fs_source": leg.fs_source,
-                "stationary_threshold_m_s2": leg.params.stationary_threshold_m_s2,
+                "stationary_threshold_m_s2": (
+                    leg.params.stationary_threshold_m_s2
+                    if leg.result.stationary_threshold_m_s2 is None
+                    else leg.result.stationary_threshold_m_s2
+                ),
                 "zupt": leg.params.zupt,
                 "scale": leg.params.scale,
                 "implausible": "; ".join(leg.plausibility.findings),

@@ -13,8 +13,8 @@ from pipeline.constants import DEFAULT_MOUNT
 from pipeline.errors import InputError
 from pipeline.mounts import describe_legs, leg_settings
 from pipeline.params import LegParams
-from pipeline.process import GAP_BOUT_S, GAP_SPLIT_S
-from pipeline.study import gaps_over, resolve_rate
+from pipeline.process import GAP_BOUT_S, GAP_SPLIT_S, stance_threshold
+from pipeline.study import gap_samples, gaps_over, resolve_rate
 from pipeline.types import Trial
 
 from ..fit import Param
@@ -116,6 +116,7 @@ def leg_params(spec: CalibrationSpec, theta, mount: str = DEFAULT_MOUNT) -> LegP
     (threshold m/s^2, rate Hz, scale, and the pivot radius m where it is fitted)."""
     p = leg_settings(spec.base, mount).replace(
         stationary_threshold_m_s2=float(theta[0]),
+        threshold_raise=False,  # the fit's threshold is the one the twin uses
         fs_effective_hz=float(theta[1]),
         scale=float(theta[2]),
     )
@@ -188,6 +189,28 @@ def make_params(
     def thr_key(leg: LegInput) -> tuple:
         return ("thr", leg.trial.subject, "both" if spec.shared_threshold else leg.recording.side)
 
+    # each leg's threshold starts where the runtime would decide its stance: the mount's
+    # default, raised where a recording's stances need it (pipeline.threshold), the
+    # highest of the wearer leg's recordings
+    start: dict[tuple, float] = {}
+    for leg in legs:
+        rec = leg.recording
+        t = stance_threshold(
+            rec.acc_m_s2,
+            rec.gyr_rad_s,
+            leg.fs_start_hz,
+            base,
+            inserted=gap_samples(rec, leg.fs_start_hz),
+        )
+        key = thr_key(leg)
+        start[key] = max(start.get(key, t), t)
+    for key, t in start.items():
+        if t > base.stationary_threshold_m_s2:
+            notes.append(
+                f"threshold of {key[1]} ({key[2]}) starts at {t:.3g} m/s^2, the mount's"
+                f" {base.stationary_threshold_m_s2:.3g} raised for its recordings' stances"
+                " (pipeline.threshold); where not determined it is kept there"
+            )
     for leg in legs:
         key = thr_key(leg)
         if key not in pidx:
@@ -197,7 +220,7 @@ def make_params(
                     "threshold",
                     key[1],
                     key[2],
-                    base.stationary_threshold_m_s2,
+                    start[key],
                     free=fit_thr,
                     reason=None if fit_thr else _not_determined(obj, "kept at the start"),
                 )

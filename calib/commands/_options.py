@@ -38,8 +38,9 @@ def add_rate_and_threshold(p: argparse.ArgumentParser) -> None:
         "--threshold",
         type=float,
         metavar="M_S2",
-        help="stationary threshold in m/s^2, for every leg (default: "
-        f"{per_mount('stationary_threshold_m_s2', '{:.2f}'.format)})",
+        help="stationary threshold in m/s^2, for every leg, used as it is (default: "
+        f"{per_mount('stationary_threshold_m_s2', '{:.2f}'.format)}, raised for a recording"
+        " where it misses whole stances: pipeline.threshold)",
     )
 
 
