@@ -119,6 +119,15 @@ def settings(args: argparse.Namespace):
     )
 
 
+def used_params(leg):
+    """A leg run's settings with the stance threshold it ran at (raised for its
+    recording where the default missed stances: :mod:`pipeline.threshold`)."""
+    used = leg.result.stationary_threshold_m_s2
+    if used is None or used == leg.params.stationary_threshold_m_s2:
+        return leg.params
+    return leg.params.replace(stationary_threshold_m_s2=used)
+
+
 def print_settings(legs, file=None) -> None:
     """Print which settings the legs ran with, one line per mount (``(mount, params)``
     per leg, :func:`pipeline.mounts.describe_legs`)."""

@@ -125,7 +125,9 @@ def run(args) -> int:
     for subject, trial, side, note in ev.notes:
         print(f"note: {subject}/{trial}{' ' + side if side else ''}: {note}", file=sys.stderr)
     _options.print_settings(
-        (leg.recording.mount, leg.params) for run in ev.runs for leg in run.legs.values()
+        (leg.recording.mount, _options.used_params(leg))
+        for run in ev.runs
+        for leg in run.legs.values()
     )
     # the console table: the agreement columns up to the ICC, without the percentage MAE
     cols = [c for c in AGREEMENT_COLUMNS[: AGREEMENT_COLUMNS.index("icc") + 1] if c != "mae_pct"]

@@ -114,7 +114,9 @@ def run(args) -> int:
                     file=sys.stderr,
                 )
     _options.print_settings(
-        (leg.recording.mount, leg.params) for run_ in runs for leg in run_.legs.values()
+        (leg.recording.mount, _options.used_params(leg))
+        for run_ in runs
+        for leg in run_.legs.values()
     )
     _print_summary(trials, out, summary)
     return 0
