@@ -6,10 +6,10 @@ above the threshold gets no stance, its stride no length (``no_stance``), and th
 velocity runs on unreset through two swings. A fixed threshold (the seed's 0.05 g) does
 that where stance is busy: a fast walker's shank, a loose strap, a foot that rolls
 through stance. Measured (the defaults, 0.49 m/s^2): the quietest sample per gait cycle,
-its 90th percentile over a recording, is 0.03-0.27 m/s^2 on the real shanks and feet of
+its 90th percentile over a recording, is 0.04-0.18 m/s^2 on the real shanks and feet of
 ``neura-sparse-sample``, 0.04-0.47 on the ``pyshoe-vicon`` walks (the fast ones
 highest), 0.67-0.88 on the ``gaitmap-ms`` feet (16 of 39 strides without a stance on the
-left at 0.49), and 0.44-0.79 on the left shank of the simulated cohort's fastest walker
+left at 0.49), and 0.53-0.70 on the left shank of the simulated cohort's fastest walker
 (C015).
 
 :func:`raised_threshold` finds the gait cycles from the rate itself, independently of
