@@ -425,8 +425,8 @@ def _fit_holding_thresholds(setup: Setup, spec: CalibrationSpec) -> tuple[Calibr
                 raise
             at = {i: str(e), **{j: m for j, m in e.more if params[j].free}}
             reasons = {
-                j: f"not determined: the fit ran it to its bound ({m}); kept at the mount's "
-                f"default {float(setup.priors[j]):.4g} m/s^2"
+                j: f"not determined: the fit ran it to its bound ({m}); kept at "
+                + _prior_words(setup, spec, j, value=True)
                 for j, m in at.items()
             }
             params = tuple(  # the mount's default (a warm start's init is not)
@@ -444,23 +444,21 @@ def _fit_holding_thresholds(setup: Setup, spec: CalibrationSpec) -> tuple[Calibr
                 ) from None
             setup = _with_params(setup, params, spec)
             names = [params[j].name for j in at]
-            prior = float(setup.priors[i])
             setup = replace(
                 setup,
                 notes=(
                     *setup.notes,
                     *(
-                        f"{params[j].name} ran to its bound in both annealings: kept at the "
-                        f"mount's default ({float(setup.priors[j]):.4g} m/s^2), the rest "
-                        "fitted again"
+                        f"{params[j].name} ran to its bound in both annealings: kept at "
+                        f"{_prior_words(setup, spec, j, value=True)}, the rest fitted again"
                         for j in at
                     ),
                 ),
             )
             held += names
             _say(
-                f"ran to a bound: {', '.join(names)}; kept at the mount's default "
-                f"({prior:.4g} m/s^2), refitting the rest"
+                f"ran to a bound: {', '.join(names)}; kept at"
+                f" {_prior_words(setup, spec, i, value=True)}, refitting the rest"
             )
 
 
@@ -546,6 +544,22 @@ def _weak(cal: Calibrated, effects, priors) -> dict[int, str]:
                 " kept at its prior"
             )
     return out
+
+
+def _prior_words(setup: Setup, spec: CalibrationSpec, j: int, value: bool = False) -> str:
+    """What threshold ``j``'s prior is: ``"the mount's default"`` (with its value where
+    ``value``), or, where the runtime raised it for the leg's recordings
+    (:mod:`pipeline.threshold`), that with its value."""
+    from .params import settings_for
+
+    prior = float(setup.priors[j])
+    base = settings_for(spec, (leg.recording.mount for leg in setup.legs))
+    if prior == base.stationary_threshold_m_s2:
+        return f"the mount's default {prior:.4g} m/s^2" if value else "the mount's default"
+    return (
+        f"its start {prior:.4g} m/s^2 (the mount's default"
+        f" {base.stationary_threshold_m_s2:.3g} raised for the leg's recordings' stances)"
+    )
 
 
 def _fit_annealed(setup: Setup, spec: CalibrationSpec) -> Calibrated:
@@ -698,11 +712,11 @@ def _fit_rounds(su: Setup, spec: CalibrationSpec, temps) -> Calibrated:
                         free=False,
                         reason="not determined: the fitted value breaks the runtime's "
                         "contact detection (strides no longer match the mocap); kept at "
-                        "the mount's default",
+                        + _prior_words(su, spec, k),
                     )
                     if p.kind == "threshold"
                     else p
-                    for p in problem.params
+                    for k, p in enumerate(problem.params)
                 ),
             )
             notes.append(
