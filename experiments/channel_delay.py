@@ -103,7 +103,7 @@ def pyshoe_strides(data: Path, taus_ms: np.ndarray) -> pd.DataFrame:
     and SD, %) with the gyroscope read each ``tau`` later."""
     import pipeline.process as P
 
-    R = sibling("real_recordings")
+    F = sibling("foot_stance_motion")
     piece = P._process_piece
     out = []
     for t in taus_ms:
@@ -113,23 +113,9 @@ def pyshoe_strides(data: Path, taus_ms: np.ndarray) -> pd.DataFrame:
 
         P._process_piece = late
         try:
-            args = argparse.Namespace(
-                data=str(data), neura="raw", variants=False, no_gaitmap=True, peers_python=""
-            )
-            table, _, _, _ = R.build(args, log=lambda *a: None)
+            out.append({"tau_ms": t, **F.foot_figures(data)})
         finally:
             P._process_piece = piece
-        rt = table[(table.method == R.RUNTIME_DEFAULT) & (table.mount == "foot")]
-        row = {"tau_ms": t}
-        for name, ds in (
-            ("pyshoe %", "pyshoe-vicon"),
-            ("neura feet straight %", "neura-sparse-sample (foot) straight"),
-        ):
-            r = rt[(rt.dataset == ds) & (rt.recording == "ALL")]
-            row[name] = f"{r.mean_pct.iloc[0]:+.2f} +- {r.sd_pct.iloc[0]:.2f}" if len(r) else "-"
-        loop = rt[rt.dataset == "xio-short-walk"]
-        row["x-io loop mm"] = f"{loop.loop_mm.iloc[0]:.0f}" if len(loop) else "-"
-        out.append(row)
     return pd.DataFrame(out)
 
 

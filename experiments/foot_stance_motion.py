@@ -315,27 +315,32 @@ def summarise(df: pd.DataFrame) -> pd.DataFrame:
     return per
 
 
-def part2(data: Path, trims_ms: list[float]) -> pd.DataFrame:
+def foot_figures(data: Path) -> dict:
+    """The real-recordings table (:func:`real_recordings.build`, the runtime as it is
+    patched now) on the foot recordings: the pyshoe and neura straight-feet pooled stride
+    error (mean +- SD %) and the x-io loop closure (mm), as printable strings."""
     args = argparse.Namespace(
         data=str(data), neura="raw", variants=False, no_gaitmap=True, peers_python=""
     )
+    table, _, _, _ = RR.build(args, log=lambda *a: None)
+    rt = table[(table.method == RR.RUNTIME_DEFAULT) & (table.mount == "foot")]
+    row = {}
+    for name, ds in (
+        ("pyshoe %", "pyshoe-vicon"),
+        ("neura feet straight %", "neura-sparse-sample (foot) straight"),
+    ):
+        r = rt[(rt.dataset == ds) & (rt.recording == "ALL")]
+        row[name] = f"{r.mean_pct.iloc[0]:+.2f} +- {r.sd_pct.iloc[0]:.2f}" if len(r) else "absent"
+    loop = rt[rt.dataset == "xio-short-walk"]
+    row["x-io loop mm"] = f"{loop.loop_mm.iloc[0]:.0f}" if len(loop) else "absent"
+    return row
+
+
+def part2(data: Path, trims_ms: list[float]) -> pd.DataFrame:
     out = []
     for t in trims_ms:
         with trimmed_zupt(t / 1e3):
-            table, _, _, _ = RR.build(args, log=lambda *a: None)
-        rt = table[(table.method == RR.RUNTIME_DEFAULT) & (table.mount == "foot")]
-        row = {"trim_ms": t}
-        for name, ds in (
-            ("pyshoe %", "pyshoe-vicon"),
-            ("neura feet straight %", "neura-sparse-sample (foot) straight"),
-        ):
-            r = rt[(rt.dataset == ds) & (rt.recording == "ALL")]
-            row[name] = (
-                f"{r.mean_pct.iloc[0]:+.2f} +- {r.sd_pct.iloc[0]:.2f}" if len(r) else "absent"
-            )
-        loop = rt[rt.dataset == "xio-short-walk"]
-        row["x-io loop mm"] = f"{loop.loop_mm.iloc[0]:.0f}" if len(loop) else "absent"
-        out.append(row)
+            out.append({"trim_ms": t, **foot_figures(data)})
     return pd.DataFrame(out)
 
 
