@@ -639,7 +639,7 @@ def _join_pieces(
         tuple(warnings),
         tuple(pivots),
         swing,
-        max(t for t in thresholds),
+        max(thresholds),
     )
 
 
