@@ -28,7 +28,7 @@ from .events import acc_magnitude_feature, initial_contacts, jerkage
 from .integration import earth_acceleration, integrate, pivot_velocity, yaw_rate
 from .orientation import estimate_orientation, gyro_bias, run_attitudes
 from .params import DEFAULTS, LegParams
-from .quaternion import rotate
+from .pivot import filtered_at, pivot_design, pivot_solve
 from .stance import detect_stance, detect_still, runs
 from .strides import TURN_DEG, Strides, extract_strides, stride_points, swing_interior
 from .threshold import raised_threshold
@@ -274,15 +274,6 @@ def pivot_vector(p: LegParams, acc_m_s2: np.ndarray, init_rest: tuple[int, int])
     return -radius * axis / np.linalg.norm(axis)
 
 
-def _cross(v: np.ndarray) -> np.ndarray:
-    """``(n, 3, 3)`` matrices ``[v]x`` with ``[v]x r = v x r``."""
-    z = np.zeros(v.shape[0])
-    x, y, w = v[:, 0], v[:, 1], v[:, 2]
-    return np.stack(
-        [np.stack([z, -w, y], -1), np.stack([w, z, -x], -1), np.stack([-y, x, z], -1)], 1
-    )
-
-
 def quantile_linear(x: np.ndarray, q: float) -> float:
     """``np.quantile(x, q)`` (the default ``"linear"`` method) of a 1-D array, the same
     float, from one partition: numpy's general routine costs several times more on the
@@ -350,58 +341,44 @@ def estimate_pivot_vector(
     the 0.1 cut it carried the vector to 0.6-0.7 m. Returns ``(r, samples used)``; ``r``
     is ``None`` where fewer than :data:`PIVOT_MIN_SAMPLES` samples qualify.
     """
-    from scipy.ndimage import convolve1d
-
     win = max(5, int(round(0.07 * fs_hz)) | 1)
     if gyr_rad_s.shape[0] < win:
         return None, 0
     smooth, slope = _savgol_kernels(win)
-    gyr = np.asarray(gyr_rad_s, dtype=np.float64)
-    w = convolve1d(gyr, smooth, axis=0, mode="nearest")
-    rows = np.flatnonzero(stance & (np.einsum("ni,ni->n", w, w) > PIVOT_MIN_RATE_RAD_S**2))
+    gyr = np.ascontiguousarray(gyr_rad_s, dtype=np.float64)
+    # the filters at the samples that need them only (compiled: :mod:`pipeline.pivot`)
+    in_stance = np.flatnonzero(stance)
+    w = filtered_at(gyr, smooth, in_stance)
+    turning = np.einsum("ni,ni->n", w, w) > PIVOT_MIN_RATE_RAD_S**2
+    rows = in_stance[turning]
     if rows.size < PIVOT_MIN_SAMPLES:
         return None, int(rows.size)
     # each stance run in the frame of its first sample
     starts = np.zeros(gyr.shape[0], dtype=bool)
     starts[runs(stance)[:, 0]] = True
     run_of = (np.cumsum(starts) - 1)[rows]
-    q_run = run_attitudes(gyr, starts, fs_hz)[rows]
-    w = w[rows]
-    alpha = convolve1d(gyr, slope, axis=0, mode="nearest")[rows] * fs_hz
-    cw = _cross(w)
-    a = _cross(alpha) + cw @ cw
-    f = rotate(q_run, np.asarray(acc_m_s2, dtype=np.float64)[rows])
-    a = np.stack([rotate(q_run, np.ascontiguousarray(a[:, :, j])) for j in range(3)], axis=2)
+    q_run = np.ascontiguousarray(run_attitudes(gyr, starts, fs_hz)[rows])
+    w = np.ascontiguousarray(w[turning])
+    alpha = filtered_at(gyr, slope, rows) * fs_hz
+    acc = np.ascontiguousarray(np.asarray(acc_m_s2, dtype=np.float64)[rows])
+    a, f = pivot_design(w, alpha, q_run, acc)
     # trimmed least squares: the runtime's stance includes samples near heel strike and
     # push-off that do not turn about the ankle (impacts, heel and toe rockers); each
     # pass refits on the samples explained best by the previous one, each run's mean
     # (its gravity) taken over the samples kept. Eigen-directions under PIVOT_RCOND (in
     # singular values) of the largest are left at 0 (the minimum-norm solution).
-    keep = np.ones(rows.size)
-    hi = PIVOT_RADIUS_RANGE_M[1]
-    _, first, seg = np.unique(run_of, return_index=True, return_inverse=True)
-    for _ in range(PIVOT_TRIM_PASSES + 1):
-        n_kept = np.maximum(np.add.reduceat(keep, first), 1.0)
-        fc = f - (np.add.reduceat(keep[:, None] * f, first) / n_kept[:, None])[seg]
-        ac = a - (np.add.reduceat(keep[:, None, None] * a, first) / n_kept[:, None, None])[seg]
-        # the normal equations over the kept samples' rows (keep is 0 or 1): a matrix
-        # product, not a three-operand einsum (which numpy loops over one sample at a time)
-        kept = keep > 0
-        ak = ac[kept].reshape(-1, 3)
-        ata = ak.T @ ak
-        atb = ak.T @ fc[kept].reshape(-1)
-        lam, vec = np.linalg.eigh(ata)  # ascending
-        proj = vec.T @ atb
-        ok = lam > (PIVOT_RCOND**2) * lam[-1]
-        r = vec[:, ok] @ (proj[ok] / lam[ok])
-        # a radius no shank has: the least-excited direction kept is the likeliest
-        # culprit (it amplifies the model's errors most), so it is left at 0 and the
-        # rest solved again, down to the best-excited direction
-        while np.linalg.norm(r) > hi and ok.sum() > 1:
-            ok[np.flatnonzero(ok)[0]] = False
-            r = vec[:, ok] @ (proj[ok] / lam[ok])
-        res = np.sum((ac @ r - fc) ** 2, axis=1)
-        keep = (res <= quantile_linear(res, PIVOT_TRIM_KEEP)).astype(np.float64)
+    _, seg = np.unique(run_of, return_inverse=True)
+    seg = np.ascontiguousarray(seg, dtype=np.int64)
+    r = pivot_solve(
+        a,
+        f,
+        seg,
+        int(seg.max()) + 1,
+        PIVOT_TRIM_PASSES,
+        PIVOT_TRIM_KEEP,
+        PIVOT_RCOND,
+        PIVOT_RADIUS_RANGE_M[1],
+    )
     return r, int(rows.size)
 
 

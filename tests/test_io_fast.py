@@ -36,11 +36,20 @@ def _careful(path):
     return _parse(path, table.header[0], table, None, table.lines)
 
 
+@pytest.fixture(params=["whole", "batches"])
+def read_mode(request, monkeypatch):
+    """Both ways the fast path parses: the file whole (threaded) and one record batch at
+    a time (the way of files over ``WHOLE_READ_BYTES``)."""
+    if request.param == "batches":
+        monkeypatch.setattr(_csv, "WHOLE_READ_BYTES", 0)
+    return request.param
+
+
 @pytest.mark.parametrize(
     ("n_rows", "newline_at_end"),
     [(3, True), (3, False), (40_000, True)],  # 40 000 rows: several record batches
 )
-def test_fast_path_gives_the_careful_paths_arrays(tmp_path, n_rows, newline_at_end):
+def test_fast_path_gives_the_careful_paths_arrays(tmp_path, n_rows, newline_at_end, read_mode):
     path = tmp_path / "rec.csv"
     _write(path, _table(n_rows), newline_at_end=newline_at_end)
     fast, careful = parse_canonical_file(path), _careful(path)
@@ -77,7 +86,7 @@ def _cell(text: str, line: int, value: str) -> str:
         lambda t: t[: t.index("\n") + 1],  # a header and no rows
     ],
 )
-def test_fast_path_leaves_unusual_files_to_the_careful_path(tmp_path, edit):
+def test_fast_path_leaves_unusual_files_to_the_careful_path(tmp_path, edit, read_mode):
     path = tmp_path / "rec.csv"
     _write(path, _table(20))
     path.write_text(edit(path.read_text()))
@@ -97,9 +106,9 @@ def test_scan_counts_lines_and_finds_quotes_without_holding_the_file(tmp_path, m
     monkeypatch.setattr(_csv, "SCAN_CHUNK_BYTES", 7)  # lines and marks across the pieces
     path = tmp_path / "t.csv"
     path.write_bytes(b"a,b\n1,2\n3,4\n5,6")
-    assert scan_input(path) == (b"a,b", 3, True)
+    assert scan_input(path) == (b"a,b", 3, True, 15)
     path.write_bytes(b"a,b\n1,2\n3,4\n5,6\n")
-    assert scan_input(path) == (b"a,b", 3, True)
+    assert scan_input(path) == (b"a,b", 3, True, 16)
     path.write_bytes(b"a,b\n1,2\n3,4\n5,6\r\n")
     assert not scan_input(path).plain
     path.write_bytes(b'a,b\n1,2\n3,4\n5,"6"\n')

@@ -189,3 +189,54 @@ def test_quantile_linear_is_numpys_quantile(x, q):
 def test_quantile_linear_nan_as_numpy():
     x = np.array([1.0, np.nan, 3.0, 0.5])
     assert np.isnan(quantile_linear(x, 0.8)) and np.isnan(np.quantile(x, 0.8))
+
+
+def _skew(v):
+    """``(n, 3, 3)`` matrices ``[v]x``."""
+    z = np.zeros(v.shape[0])
+    x, y, w = v[:, 0], v[:, 1], v[:, 2]
+    return np.stack(
+        [np.stack([z, -w, y], -1), np.stack([w, z, -x], -1), np.stack([-y, x, z], -1)], 1
+    )
+
+
+def test_compiled_pivot_kernels_are_the_numpy_expressions():
+    """:mod:`pipeline.pivot` against the numpy it replaced: the Savitzky-Golay filter at
+    chosen rows, the design in each run's frame, the centred normal equations over the
+    kept samples (a run with none kept included) and the residuals."""
+    from scipy.ndimage import convolve1d
+
+    from pipeline.pivot import filtered_at, pivot_design, pivot_normal, pivot_residuals
+
+    rng = np.random.default_rng(3)
+    n = 400
+    x = rng.normal(size=(n, 3))
+    kernel = rng.normal(size=7)
+    at = np.sort(rng.choice(n, 60, replace=False))
+    at[0], at[-1] = 0, n - 1  # both ends, where "nearest" holds the edge sample
+    want = convolve1d(x, kernel, axis=0, mode="nearest")[at]
+    assert np.allclose(filtered_at(x, kernel, at), want, rtol=0, atol=1e-13)
+
+    m = 90
+    w, alpha, acc = (rng.normal(size=(m, 3)) for _ in range(3))
+    q = rng.normal(size=(m, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    a, f = pivot_design(w, alpha, q, acc)
+    c = _skew(alpha) + _skew(w) @ _skew(w)
+    a_want = np.stack([rotate(q, c[:, :, j]) for j in range(3)], axis=2)
+    assert np.allclose(a, a_want, atol=1e-13) and np.allclose(f, rotate(q, acc), atol=1e-13)
+
+    seg = np.repeat(np.arange(4), [30, 25, 20, 15])
+    keep = (rng.random(m) < 0.7).astype(float)
+    keep[seg == 2] = 0.0  # a run with nothing kept: its mean is 0
+    ata, atb, ma, mf = pivot_normal(a, f, seg, 4, keep)
+    first = np.flatnonzero(np.r_[True, seg[1:] != seg[:-1]])
+    cnt = np.maximum(np.add.reduceat(keep, first), 1.0)
+    fc = f - (np.add.reduceat(keep[:, None] * f, first) / cnt[:, None])[seg]
+    ac = a - (np.add.reduceat(keep[:, None, None] * a, first) / cnt[:, None, None])[seg]
+    ak = ac[keep > 0].reshape(-1, 3)
+    assert np.allclose(ata, ak.T @ ak, atol=1e-11)
+    assert np.allclose(atb, ak.T @ fc[keep > 0].reshape(-1), atol=1e-11)
+    r = rng.normal(size=3)
+    res = pivot_residuals(a, f, seg, ma, mf, r)
+    assert np.allclose(res, np.sum((ac @ r - fc) ** 2, axis=1), atol=1e-11)

@@ -365,6 +365,8 @@ class InputScan(NamedTuple):
     """The lines after the first one (a last line without its newline counts)."""
     plain: bool
     """No quote character and no carriage return anywhere in the file."""
+    n_bytes: int = 0
+    """The file's size as read."""
 
 
 #: Bytes read at a time by :func:`scan_input`, into one buffer used again and again.
@@ -406,7 +408,14 @@ def scan_input(path: str | os.PathLike, what: str = "recording") -> InputScan:
             f"'{p}': cannot read it ({exc.strerror}); check the path and permissions"
         ) from None
     n_lines = newlines + (0 if last == b"\n" else 1)
-    return InputScan(first, max(n_lines - 1, 0), plain)
+    return InputScan(first, max(n_lines - 1, 0), plain, total)
+
+
+#: Files up to this size are parsed whole by pyarrow's threaded reader (on two cores about
+#: twice as fast as one batch at a time; it holds the parsed table beside the arrays
+#: returned, about the size of those arrays again); larger files are read one batch at a
+#: time on one thread, so that no copy of a long recording's table is kept.
+WHOLE_READ_BYTES = 256 << 20
 
 
 def fast_file_columns(
@@ -414,13 +423,14 @@ def fast_file_columns(
 ) -> list[np.ndarray] | None:
     """The data cells of a one-header-line numeric file as float64 arrays, or None.
 
-    :func:`fast_columns` for a file on disk, read in record batches straight into the
-    arrays returned: ``groups[k]`` names the columns of the ``k``-th, an
-    ``(n, len(groups[k]))`` C-contiguous array (no intermediate copy of the table is
-    kept). It gives up, returning None, where :func:`fast_columns` does (a cell that is
-    not a number, a missing or non-finite value, blank or ragged rows, quoting), and
-    where the rows read are not the lines that :func:`scan_input` counted (the file
-    changed between the two reads). Data row ``i`` is file line ``2 + i``.
+    :func:`fast_columns` for a file on disk, parsed straight into the arrays returned:
+    ``groups[k]`` names the columns of the ``k``-th, an ``(n, len(groups[k]))``
+    C-contiguous array. A file up to :data:`WHOLE_READ_BYTES` is parsed whole on every
+    core, a larger one in record batches on one thread (no copy of its table kept). It
+    gives up, returning None, where :func:`fast_columns` does (a cell that is not a
+    number, a missing or non-finite value, blank or ragged rows, quoting), and where the
+    rows read are not the lines that :func:`scan_input` counted (the file changed between
+    the two reads). Data row ``i`` is file line ``2 + i``.
     """
     import pyarrow as pa
     from pyarrow import csv as pacsv
@@ -431,31 +441,50 @@ def fast_file_columns(
     n = scan.n_rows
     outs = [np.empty((n, len(g))) for g in groups]
     dest = {c: (k, i) for k, g in enumerate(groups) for i, c in enumerate(g)}
-    at = 0
-    try:
-        reader = pacsv.open_csv(
-            str(path),
-            read_options=pacsv.ReadOptions(skip_rows=1, autogenerate_column_names=True),
-            parse_options=pacsv.ParseOptions(ignore_empty_lines=False),
-            convert_options=pacsv.ConvertOptions(
-                strings_can_be_null=False,
-                column_types={f"f{i}": pa.float64() for i in range(n_cols)},
-            ),
-        )
-        for batch in reader:
-            rows = batch.num_rows
-            if batch.num_columns != n_cols or at + rows > n:
-                return None
-            for j, col in enumerate(batch.columns):
-                if col.null_count or not pa.types.is_float64(col.type):
-                    return None
-                arr = col.to_numpy(zero_copy_only=True)
+
+    def put(columns, at: int, rows: int) -> bool:
+        """Copy one batch's (or the table's) columns into ``outs`` from row ``at``."""
+        if len(columns) != n_cols or at + rows > n:
+            return False
+        for j, col in enumerate(columns):
+            if col.null_count or not pa.types.is_float64(col.type):
+                return False
+            chunks = col.chunks if isinstance(col, pa.ChunkedArray) else [col]
+            start = at
+            for chunk in chunks:
+                arr = chunk.to_numpy(zero_copy_only=True)
                 if not np.isfinite(arr).all():
-                    return None
+                    return False
                 if j in dest:
                     k, i = dest[j]
-                    outs[k][at : at + rows, i] = arr
-            at += rows
+                    outs[k][start : start + arr.shape[0], i] = arr
+                start += arr.shape[0]
+        return True
+
+    whole = scan.n_bytes <= WHOLE_READ_BYTES
+    options = {
+        "read_options": pacsv.ReadOptions(
+            skip_rows=1, autogenerate_column_names=True, use_threads=whole
+        ),
+        "parse_options": pacsv.ParseOptions(ignore_empty_lines=False),
+        "convert_options": pacsv.ConvertOptions(
+            strings_can_be_null=False,
+            column_types={f"f{i}": pa.float64() for i in range(n_cols)},
+        ),
+    }
+    try:
+        if whole:
+            table = pacsv.read_csv(str(path), **options)
+            at = table.num_rows
+            if not put(table.columns, 0, at):
+                return None
+            del table
+        else:
+            at = 0
+            for batch in pacsv.open_csv(str(path), **options):
+                if not put(batch.columns, at, batch.num_rows):
+                    return None
+                at += batch.num_rows
     except (pa.ArrowInvalid, pa.ArrowTypeError, pa.ArrowNotImplementedError, OSError):
         return None
     return outs if at == n else None

@@ -59,7 +59,8 @@ def parse_canonical_file(path: Path) -> RawImu | None:
     empty or malformed; anything else returns None and goes the careful way (a header
     that is not valid too: the careful path names the first problem of the file). The
     file is scanned once in pieces and parsed straight into the acceleration and rate
-    arrays (:func:`pipeline.io._csv.fast_file_columns`), never held whole in memory.
+    arrays (:func:`pipeline.io._csv.fast_file_columns`; a long file one batch at a time,
+    never held whole in memory).
 
     Raises
     ------
