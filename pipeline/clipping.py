@@ -21,6 +21,7 @@ pyshoe walks whose gyroscope does not clip, cut at 400 deg/s (their swing peaks 
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 from .constants import DEG2RAD, STANDARD_GRAVITY_M_S2
@@ -72,8 +73,37 @@ RESTORE_MAX_S = 0.25
 RESTORE_MAX_GAIN = 2.0
 
 
+@numba.njit(cache=True)
+def _extremes(x):
+    hi = np.full(x.shape[1], -np.inf)
+    lo = np.full(x.shape[1], np.inf)
+    for t in range(x.shape[0]):
+        for k in range(x.shape[1]):
+            v = x[t, k]
+            if v > hi[k] or v != v:  # nan (v != v) sticks, as in numpy's max and min
+                hi[k] = v
+            if v < lo[k] or v != v:
+                lo[k] = v
+            if hi[k] != hi[k]:
+                hi[k] = lo[k] = np.nan
+    return hi, lo
+
+
+def column_extremes(x: np.ndarray) -> tuple[list[float], list[float]]:
+    """The largest and the smallest value of each column of ``x`` ``(n, k)``, in one
+    compiled pass (numpy's reductions over an ``(n, 3)`` array's strided columns cost
+    about six times as much on an hour's recording). A column holding nan gives nan,
+    as numpy's ``max`` and ``min`` do."""
+    hi, lo = _extremes(np.ascontiguousarray(x, dtype=np.float64))
+    return hi.tolist(), lo.tolist()
+
+
 def ceilings(
-    x: np.ndarray, fs_hz: float, full_scales: tuple[float, ...], unit: float = 1.0
+    x: np.ndarray,
+    fs_hz: float,
+    full_scales: tuple[float, ...],
+    unit: float = 1.0,
+    extremes: tuple[list[float], list[float]] | None = None,
 ) -> list[tuple[int, float, float]]:
     """``(axis, sign, top)`` for every axis and sign of ``x`` ``(n, 3)`` that clips.
 
@@ -86,10 +116,7 @@ def ceilings(
     out = []
     gap = max(1, int(round(0.1 * fs_hz)))
     scales = np.asarray(full_scales, dtype=np.float64) * unit
-    # per column: numpy's reductions over axis 0 of an (n, 3) array are several times
-    # slower than over its strided columns (the values are the same)
-    hi = [float(x[:, ax].max()) for ax in range(x.shape[1])]
-    lo = [float(x[:, ax].min()) for ax in range(x.shape[1])]
+    hi, lo = column_extremes(x) if extremes is None else extremes
     for ax in range(x.shape[1]):
         for sgn, top in ((1.0, hi[ax]), (-1.0, -lo[ax])):
             rel = top / scales - 1.0
@@ -115,11 +142,21 @@ def clipped(
     ``x``).
     """
     out = np.zeros(x.shape[0], dtype=bool)
-    for ax, sgn, top in ceilings(x, fs_hz, full_scales, unit):
+    ext = column_extremes(x) if x.size else None
+    for ax, sgn, top in ceilings(x, fs_hz, full_scales, unit, ext):
         out |= sgn * x[:, ax] >= (1 - CLIP_TOLERANCE) * top
-    if stated is not None and np.abs(x).max(initial=0.0) >= (1 - CLIP_TOLERANCE) * stated:
+    if stated is not None and _largest_magnitude(ext) >= (1 - CLIP_TOLERANCE) * stated:
         out |= (np.abs(x) >= (1 - CLIP_TOLERANCE) * stated).any(axis=1)
     return out
+
+
+def _largest_magnitude(extremes: tuple[list[float], list[float]] | None) -> float:
+    """``np.abs(x).max(initial=0.0)`` from ``x``'s :func:`column_extremes` (None: ``x``
+    is empty; nan propagates)."""
+    if extremes is None:
+        return 0.0
+    hi, lo = extremes
+    return float(np.nan if np.isnan(hi + lo).any() else max(0.0, np.max(hi), -np.min(lo)))
 
 
 def restore_clipped(

@@ -13,11 +13,12 @@ subject. The stance onset that opens a recording (a standing start) has no conta
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 from scipy import signal
 
 from .params import DEFAULTS
-from .stance import runs
+from .stance import row_norms, row_sumsq, runs
 
 __all__ = ["jerkage", "acc_magnitude_feature", "initial_contacts"]
 
@@ -27,13 +28,13 @@ _AFTER_ONSET_S = 0.05
 def jerkage(acc_m_s2: np.ndarray, fs_hz: float) -> np.ndarray:
     """Seed equation 1: ``(da_x/dt)^2 + (da_y/dt)^2 + (da_z/dt)^2``, shape ``(n,)``."""
     d = np.diff(acc_m_s2, axis=0) * fs_hz
-    j = np.einsum("ij,ij->i", d, d)
+    j = row_sumsq(d)
     return np.concatenate([j[:1], j]) if j.size else np.zeros(acc_m_s2.shape[0])
 
 
 def acc_magnitude_feature(acc_m_s2: np.ndarray, fs_hz: float) -> np.ndarray:
     """Raw acceleration magnitude ``|a|`` (m/s^2): the alternative feature of the seed."""
-    return np.sqrt(np.einsum("ij,ij->i", acc_m_s2, acc_m_s2))
+    return row_norms(acc_m_s2)
 
 
 def initial_contacts(
@@ -66,22 +67,46 @@ def initial_contacts(
         return np.zeros(0, dtype=np.int64)
     before = int(round(search_s * fs_hz))
     after = int(round(_AFTER_ONSET_S * fs_hz))
-    out = []
-    for onset in onsets:
-        lo = np.searchsorted(peaks, onset - before)
-        hi = np.searchsorted(peaks, min(n, onset + after), side="right")
-        if hi > lo:
-            cand = peaks[lo:hi]
-            out.append(int(cand[np.argmax(feature[cand])]))
-    ic = np.unique(np.asarray(out, dtype=np.int64))
-    if ic.size > 1:  # the gate can pick one peak twice or two close ones: keep the higher
-        keep = [ic[0]]
-        gap = int(round(min_interval_s * fs_hz))
-        for i in ic[1:]:
-            if i - keep[-1] < gap:
-                if feature[i] > feature[keep[-1]]:
-                    keep[-1] = i
-            else:
-                keep.append(i)
-        ic = np.asarray(keep, dtype=np.int64)
-    return ic
+    lo = np.searchsorted(peaks, onsets - before)
+    hi = np.searchsorted(peaks, np.minimum(n, onsets + after), side="right")
+    ic = np.unique(_highest_in_windows(np.asarray(feature, dtype=np.float64), peaks, lo, hi))
+    # the gate can pick one peak twice or two close ones: keep the higher
+    return _merge_close(
+        np.asarray(feature, dtype=np.float64), ic, int(round(min_interval_s * fs_hz))
+    )
+
+
+@numba.njit(cache=True)
+def _highest_in_windows(feature, peaks, lo, hi):
+    """For each window ``peaks[lo[k]:hi[k]]`` that holds a peak, the (first) highest
+    peak of ``feature`` in it."""
+    out = np.empty(lo.shape[0], dtype=np.int64)
+    m = 0
+    for k in range(lo.shape[0]):
+        if hi[k] > lo[k]:
+            best = peaks[lo[k]]
+            for j in range(lo[k] + 1, hi[k]):
+                if feature[peaks[j]] > feature[best]:
+                    best = peaks[j]
+            out[m] = best
+            m += 1
+    return out[:m]
+
+
+@numba.njit(cache=True)
+def _merge_close(feature, ic, gap):
+    """``ic`` (sorted, unique) with contacts closer than ``gap`` samples to the last kept
+    one merged into it, the higher of the two kept."""
+    if ic.shape[0] < 2:
+        return ic.copy()
+    keep = np.empty(ic.shape[0], dtype=np.int64)
+    keep[0] = ic[0]
+    m = 1
+    for i in ic[1:]:
+        if i - keep[m - 1] < gap:
+            if feature[i] > feature[keep[m - 1]]:
+                keep[m - 1] = i
+        else:
+            keep[m] = i
+            m += 1
+    return keep[:m]

@@ -61,6 +61,8 @@ from .constants import STANDARD_GRAVITY_M_S2
 from .params import DEFAULTS
 
 __all__ = [
+    "row_sumsq",
+    "row_norms",
     "PADLEN",
     "butter1",
     "filtfilt",
@@ -164,7 +166,7 @@ def filtered_magnitude(
     With ``edge="rest"`` the deviation is ``| |a| - rest level |`` (see the module) and
     the low-pass input is extended by its own rest level; otherwise the seed's high-pass.
     """
-    mag = np.sqrt(np.einsum("ij,ij->i", acc_m_s2, acc_m_s2))
+    mag = row_norms(acc_m_s2)
     if edge == "rest":
         hp = np.abs(mag - rest_level(mag, fs_hz))
     else:
@@ -232,6 +234,27 @@ def detect_stance(
         rate = filtered_rate(gyr_rad_s, fs_hz, bias_rad_s=bias, lp_cutoff_hz=lp_cutoff_hz)
         stance &= rate < gyr_threshold_rad_s
     return stance, StanceInfo(m, dev, rate)
+
+
+@numba.njit(cache=True)
+def _sumsq(x):
+    n = x.shape[0]
+    out = np.empty(n)
+    for t in range(n):
+        out[t] = x[t, 0] * x[t, 0] + x[t, 1] * x[t, 1] + x[t, 2] * x[t, 2]
+    return out
+
+
+def row_sumsq(x: np.ndarray) -> np.ndarray:
+    """``(n,)``: the squared norm of each row of ``x`` ``(n, 3)`` (compiled: on the
+    hour-long recordings of the benchmark several times faster than
+    ``np.einsum("ij,ij->i", x, x)``, which it equals to the last bit or so)."""
+    return _sumsq(np.ascontiguousarray(x, dtype=np.float64))
+
+
+def row_norms(x: np.ndarray) -> np.ndarray:
+    """``(n,)``: the norm of each row of ``x`` ``(n, 3)`` (see :func:`row_sumsq`)."""
+    return _magnitude(np.ascontiguousarray(x, dtype=np.float64))
 
 
 @numba.njit(cache=True)

@@ -35,6 +35,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .stance import row_norms, row_sumsq
+
 __all__ = [
     "CYCLE_MIN_S",
     "CYCLE_MAX_S",
@@ -86,7 +88,7 @@ def gait_period(gyr_rad_s: np.ndarray, fs_hz: float) -> float | None:
     """The leg's gait cycle (s): where the autocorrelation of ``|omega|`` peaks between
     :data:`CYCLE_MIN_S` and :data:`CYCLE_MAX_S`; None where the recording is too short
     for two cycles or the rate does not vary."""
-    r = np.sqrt(np.einsum("ij,ij->i", gyr_rad_s, gyr_rad_s))
+    r = row_norms(gyr_rad_s)
     k = max(1, int(fs_hz // _PERIOD_FS_HZ))
     m = r.size // k
     if m < 4:
@@ -117,7 +119,7 @@ def cycle_minima(
     if k == 0:
         return np.zeros(0)
     m = magnitude[: k * p].reshape(k, p)
-    r2 = np.einsum("ij,ij->i", gyr_rad_s[: k * p], gyr_rad_s[: k * p]).reshape(k, p)
+    r2 = row_sumsq(gyr_rad_s[: k * p]).reshape(k, p)
     walking = (r2 > MOVING_RAD_S**2).mean(axis=1) >= MOVING_FRACTION
     return m.min(axis=1)[walking]
 

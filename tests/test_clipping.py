@@ -12,6 +12,9 @@ import numpy as np
 import pandas as pd
 import pytest
 from conftest import shared_file
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
 
 import pipeline.process as process_mod
 from calib.layout import build_leg
@@ -139,3 +142,27 @@ def test_a_restored_peak_is_capped_at_twice_the_ceiling():
     cut = np.clip(g, -300 * DEG2RAD, 300 * DEG2RAD)
     out = restore_clipped(cut, FS)
     assert out[:, 1].max() == pytest.approx(2 * cut[:, 1].max())
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    x=hnp.arrays(
+        np.float64,
+        st.tuples(st.integers(0, 40), st.integers(1, 4)),
+        elements=st.floats(allow_nan=True, allow_infinity=True, width=64),
+    )
+)
+def test_column_extremes_and_largest_magnitude_are_numpys(x):
+    """The compiled extremes against numpy's ``max``/``min`` per column and
+    ``np.abs(x).max(initial=0)``, nan and infinities included."""
+    from pipeline.clipping import _largest_magnitude, column_extremes
+
+    if x.shape[0] == 0:
+        assert _largest_magnitude(None) == 0.0
+        return
+    hi, lo = column_extremes(x)
+    assert np.array_equal(hi, x.max(axis=0), equal_nan=True)
+    assert np.array_equal(lo, x.min(axis=0), equal_nan=True)
+    want = np.abs(x).max(initial=0.0)
+    got = _largest_magnitude((hi, lo))
+    assert got == want or (np.isnan(got) and np.isnan(want))

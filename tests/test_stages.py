@@ -368,3 +368,65 @@ def test_the_safe_threshold_keeps_a_margin_from_the_swing_edges():
     assert limit == pytest.approx(q, rel=1e-4) and limit < e.min() and "1% bound" in how
     # edges all alike: the lowest
     assert safe_threshold(np.full(4, 1.3))[0] == pytest.approx(1.3)
+
+
+def _contacts_reference(feature, stance, fs, min_interval_s, rel_height, search_s):
+    """:func:`initial_contacts` as the module doc states it, one onset at a time in plain
+    Python (the compiled windows and merge must give the same samples)."""
+    n = feature.shape[0]
+    moving = ~stance
+    level = np.percentile(feature[moving], 99) if moving.any() else np.max(feature, initial=0.0)
+    peaks, _ = signal.find_peaks(feature, height=rel_height * level)
+    onsets = [int(s) for s, _ in runs(stance) if s > 0]
+    out = []
+    for onset in onsets:
+        cand = [
+            p
+            for p in peaks
+            if onset - round(search_s * fs) <= p <= min(n, onset + round(0.05 * fs))
+        ]
+        if cand:
+            out.append(max(cand, key=lambda p: (feature[p], -p)))  # the first highest
+    keep = []
+    for i in sorted(set(out)):
+        if keep and i - keep[-1] < round(min_interval_s * fs):
+            if feature[i] > feature[keep[-1]]:
+                keep[-1] = i
+        else:
+            keep.append(i)
+    return np.asarray(keep, dtype=np.int64)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    stance_share=st.floats(0.05, 0.9),
+    ties=st.booleans(),
+    min_interval_s=st.floats(0.0, 1.0),
+    rel_height=st.floats(0.0, 0.5),
+    search_s=st.floats(0.0, 0.3),
+)
+def test_initial_contacts_match_the_plain_statement(
+    seed, stance_share, ties, min_interval_s, rel_height, search_s
+):
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(20, 2000))
+    feature = rng.gamma(1.0, size=n) ** 3
+    if ties:
+        feature = np.round(feature, 1)
+    stance = rng.random(n) < stance_share
+    kw = dict(min_interval_s=min_interval_s, rel_height=rel_height, search_s=search_s)
+    got = initial_contacts(feature, stance, 100.0, **kw)
+    assert got.dtype == np.int64
+    assert np.array_equal(got, _contacts_reference(feature, stance, 100.0, **kw))
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), n=st.integers(0, 300))
+def test_row_norms_are_numpys(seed, n):
+    from pipeline.stance import row_norms, row_sumsq
+
+    x = np.random.default_rng(seed).normal(size=(n, 3)) * 10.0
+    assert np.allclose(row_sumsq(x), np.einsum("ij,ij->i", x, x), rtol=4e-16, atol=0)
+    assert np.allclose(row_norms(x), np.linalg.norm(x, axis=1), rtol=4e-16, atol=0)
+    assert np.array_equal(row_sumsq(x[::2]), row_sumsq(x)[::2])  # a strided view as well
