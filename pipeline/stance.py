@@ -128,11 +128,34 @@ def filtfilt(
         pad = np.full(PADLEN["rest"], level)
         ext = np.concatenate([pad, x, pad])
         zi = signal.lfilter_zi(b, a)
-        y = signal.lfilter(b, a, ext, zi=zi * ext[0])[0]
-        y = signal.lfilter(b, a, y[::-1], zi=zi * y[-1])[0][::-1]
+        if b.shape == a.shape == (2,) and a[0] == 1.0:  # every filter of the pipeline
+            y = _filtfilt1(float(b[0]), float(b[1]), float(a[1]), ext, float(zi[0]))
+        else:
+            y = signal.lfilter(b, a, ext, zi=zi * ext[0])[0]
+            y = signal.lfilter(b, a, y[::-1], zi=zi * y[-1])[0][::-1]
         return y[PADLEN["rest"] : -PADLEN["rest"]]
     padlen = min(PADLEN[edge], n - 1)
     return signal.filtfilt(b, a, x, padtype="odd", padlen=padlen)
+
+
+@numba.njit(cache=True)
+def _filtfilt1(b0, b1, a1, x, zi):
+    """A first-order filter (``a[0]`` = 1) run forwards from the state ``zi * x[0]``, then
+    backwards from ``zi`` times the forward pass's last output: the two
+    ``scipy.signal.lfilter`` calls of :func:`filtfilt`'s rest mode in one compiled loop
+    (the same transposed direct form, step for step, so the same floats)."""
+    n = x.shape[0]
+    y = np.empty(n)
+    z = zi * x[0]
+    for i in range(n):
+        y[i] = b0 * x[i] + z
+        z = b1 * x[i] - a1 * y[i]
+    z = zi * y[n - 1]
+    for i in range(n - 1, -1, -1):
+        v = y[i]
+        y[i] = b0 * v + z
+        z = b1 * v - a1 * y[i]
+    return y
 
 
 class StanceInfo(NamedTuple):
