@@ -241,6 +241,7 @@ def neutralise_formulas(frame):
     ``-``, ``@``, tab, carriage return) and are not numbers begin with ``'``, so that a
     spreadsheet shows them as text instead of running them (manifest text such as a
     subject named ``=HYPERLINK(...)``). Numbers, and text starting otherwise, are kept."""
+    import pandas as pd
     from pandas.api import types
 
     out = frame
@@ -248,7 +249,13 @@ def neutralise_formulas(frame):
         col = frame[c]
         if types.is_numeric_dtype(col) or types.is_datetime64_any_dtype(col):
             continue
-        mask = col.map(_formula_like).astype(bool)
+        try:  # text cells that start like a formula (vectorised; others are NaN here)
+            cand = col.str.startswith(FORMULA_STARTS).fillna(False).astype(bool)
+        except AttributeError:  # no .str on this column: every cell looked at
+            cand = pd.Series(True, index=col.index)
+        if not cand.any():
+            continue
+        mask = cand & col.map(_formula_like).astype(bool)
         if mask.any():
             if out is frame:
                 out = frame.copy()

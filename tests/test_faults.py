@@ -1129,3 +1129,23 @@ def test_xcorr_on_another_walks_vicon_refused_pyshoe(tmp_path, capsys):
     assert f"(trial pyshoe/{walk}): this mocap does not look like" in err
     assert "specific force, needs 1.4" in err
     assert not out.exists()
+
+
+def test_formula_neutralising_of_mixed_columns_looks_at_every_text_cell():
+    """Object columns that mix text with numbers, None and booleans, string and
+    categorical columns: each cell is treated as the plain rule says (text that starts
+    like a formula and is not a number gets its quote; anything else is kept)."""
+    from pipeline._atomic import _formula_like
+
+    frame = pd.DataFrame(
+        {
+            "mixed": ["=A1", 3, None, True, "-2", "-x", 2.5, "ok"],
+            "text": pd.Series(["+1", "+y", "a", "@b", "", "\r", "=", "-"], dtype="string"),
+            "cat": pd.Series(["=z", "q", "=z", "1", "-1", "-q", "q", "q"], dtype="category"),
+        }
+    )
+    got = neutralise_formulas(frame)
+    for c in frame.columns:
+        for old, new in zip(frame[c].astype(object), got[c].astype(object), strict=True):
+            want = "'" + old if _formula_like(old) else old
+            assert new is want or new == want or (pd.isna(new) and pd.isna(want)), (c, old, new)
