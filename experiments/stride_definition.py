@@ -20,8 +20,8 @@ a reference in ../shared/data (read as ``experiments/real_recordings.py`` reads 
    523 deg/s: the error of strides flagged ``gyro_saturated`` against the others of the
    same walk.
 
-Writes ``stride_points.csv`` and ``saturation.csv`` to ``--out`` (default: the current
-folder) and prints the tables.
+Writes ``stride_points.csv`` and ``saturation.csv`` to ``--out`` (default:
+``stride-definition/``) and prints the tables.
 """
 
 from __future__ import annotations
@@ -177,7 +177,7 @@ def saturation(cases: list[rr.Case], within: pd.DataFrame) -> pd.DataFrame:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--data", default=str(rr.DEFAULT_DATA))
-    ap.add_argument("--out", default=".")
+    ap.add_argument("--out", default="stride-definition")
     args = ap.parse_args(argv)
     data = Path(args.data)
     cases, missing = rr.load_cases(data, "raw", log=lambda *a: None)
