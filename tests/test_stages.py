@@ -430,3 +430,41 @@ def test_row_norms_are_numpys(seed, n):
     assert np.allclose(row_sumsq(x), np.einsum("ij,ij->i", x, x), rtol=4e-16, atol=0)
     assert np.allclose(row_norms(x), np.linalg.norm(x, axis=1), rtol=4e-16, atol=0)
     assert np.array_equal(row_sumsq(x[::2]), row_sumsq(x)[::2])  # a strided view as well
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    n=st.integers(1, 400),
+    cutoff=st.floats(0.001, 40.0),
+    kind=st.sampled_from(["low", "high"]),
+)
+def test_the_compiled_rest_mode_filter_is_the_two_lfilter_passes(seed, n, cutoff, kind):
+    """filtfilt's rest mode runs first-order filters in one compiled loop; it must give the
+    very floats of the two scipy.signal.lfilter passes it replaced (the plain statement)."""
+    from pipeline.stance import PADLEN, filtfilt
+
+    rng = np.random.default_rng(seed)
+    x = rng.normal(size=n) * 3.0 + 9.8
+    level = float(rng.normal() + 9.8)
+    b, a = butter1(cutoff, 256.0, kind)
+    pad = np.full(PADLEN["rest"], level)
+    ext = np.concatenate([pad, x, pad])
+    zi = signal.lfilter_zi(b, a)
+    y = signal.lfilter(b, a, ext, zi=zi * ext[0])[0]
+    y = signal.lfilter(b, a, y[::-1], zi=zi * y[-1])[0][::-1]
+    want = y[PADLEN["rest"] : -PADLEN["rest"]]
+    assert np.array_equal(filtfilt(b, a, x, "rest", level), want)
+
+
+def test_a_higher_order_filter_in_rest_mode_takes_scipys_path():
+    from pipeline.stance import PADLEN, filtfilt
+
+    x = np.sin(np.linspace(0, 20, 500)) + 1.0
+    b, a = signal.butter(2, 0.1)
+    pad = np.full(PADLEN["rest"], 1.0)
+    ext = np.concatenate([pad, x, pad])
+    zi = signal.lfilter_zi(b, a)
+    y = signal.lfilter(b, a, ext, zi=zi * ext[0])[0]
+    y = signal.lfilter(b, a, y[::-1], zi=zi * y[-1])[0][::-1]
+    assert np.array_equal(filtfilt(b, a, x, "rest", 1.0), y[PADLEN["rest"] : -PADLEN["rest"]])
