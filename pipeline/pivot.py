@@ -15,7 +15,16 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["filtered_at", "pivot_design", "pivot_normal", "pivot_residuals", "pivot_solve"]
+from .quaternion import rotate1
+
+__all__ = [
+    "filtered_at",
+    "pivot_design",
+    "pivot_normal",
+    "pivot_residuals",
+    "pivot_solve",
+    "quantile_linear",
+]
 
 
 @numba.njit(cache=True)
@@ -39,18 +48,6 @@ def filtered_at(x, kernel, at):
             out[r, 1] += c * x[k, 1]
             out[r, 2] += c * x[k, 2]
     return out
-
-
-@numba.njit(cache=True)
-def _rot(q0, q1, q2, q3, vx, vy, vz):
-    tx = 2.0 * (q2 * vz - q3 * vy)
-    ty = 2.0 * (q3 * vx - q1 * vz)
-    tz = 2.0 * (q1 * vy - q2 * vx)
-    return (
-        vx + q0 * tx + (q2 * tz - q3 * ty),
-        vy + q0 * ty + (q3 * tx - q1 * tz),
-        vz + q0 * tz + (q1 * ty - q2 * tx),
-    )
 
 
 @numba.njit(cache=True)
@@ -78,11 +75,11 @@ def pivot_design(w, alpha, q, acc):
         c[2, 2] = wz * wz - ww
         q0, q1, q2, q3 = q[i, 0], q[i, 1], q[i, 2], q[i, 3]
         for j in range(3):
-            x, y, z = _rot(q0, q1, q2, q3, c[0, j], c[1, j], c[2, j])
+            x, y, z = rotate1(q0, q1, q2, q3, c[0, j], c[1, j], c[2, j])
             a[i, 0, j] = x
             a[i, 1, j] = y
             a[i, 2, j] = z
-        x, y, z = _rot(q0, q1, q2, q3, acc[i, 0], acc[i, 1], acc[i, 2])
+        x, y, z = rotate1(q0, q1, q2, q3, acc[i, 0], acc[i, 1], acc[i, 2])
         f[i, 0] = x
         f[i, 1] = y
         f[i, 2] = z
@@ -149,9 +146,13 @@ def pivot_residuals(a, f, seg, ma, mf, r):
 
 
 @numba.njit(cache=True)
-def _quantile_linear(x, q):
-    """numpy's default (``"linear"``) quantile of a 1-D array, as
-    :func:`pipeline.process.quantile_linear` (nan where ``x`` holds one)."""
+def quantile_linear(x, q):
+    """``np.quantile(x, q)`` (the default ``"linear"`` method) of a non-empty 1-D array,
+    the same float (nan where ``x`` holds one): the ``q``-quantile lies at ``(n - 1) q``
+    between the two order statistics around it, interpolated as numpy's ``_lerp`` does
+    (from the upper one where the fraction is at least 0.5, so that the result is
+    monotonic and exact at the ends). The trimmed fit takes it four times per bout, where
+    numpy's general routine costs several times more."""
     s = np.sort(x)
     n = s.shape[0]
     if np.isnan(s[n - 1]):
@@ -197,7 +198,7 @@ def pivot_solve(a, f, seg, n_seg, passes, keep_fraction, rcond, r_max):
                     ok[j] = False
                     break
         res = pivot_residuals(a, f, seg, ma, mf, r)
-        cut = _quantile_linear(res, keep_fraction)
+        cut = quantile_linear(res, keep_fraction)
         for i in range(m):
             keep[i] = 1.0 if res[i] <= cut else 0.0
     return r

@@ -28,7 +28,7 @@ from .events import acc_magnitude_feature, initial_contacts, jerkage
 from .integration import earth_acceleration, integrate, pivot_velocity, yaw_rate
 from .orientation import estimate_orientation, gyro_bias, run_attitudes
 from .params import DEFAULTS, LegParams
-from .pivot import filtered_at, pivot_design, pivot_solve
+from .pivot import filtered_at, pivot_design, pivot_solve, quantile_linear
 from .stance import detect_stance, detect_still, runs
 from .strides import TURN_DEG, Strides, extract_strides, stride_points, swing_interior
 from .threshold import raised_threshold
@@ -272,29 +272,6 @@ def pivot_vector(p: LegParams, acc_m_s2: np.ndarray, init_rest: tuple[int, int])
     else:
         axis = np.asarray(p.pivot_axis, dtype=np.float64)
     return -radius * axis / np.linalg.norm(axis)
-
-
-def quantile_linear(x: np.ndarray, q: float) -> float:
-    """``np.quantile(x, q)`` (the default ``"linear"`` method) of a 1-D array, the same
-    float, from one partition: numpy's general routine costs several times more on the
-    few thousand values of a bout, four times per bout in the pivot estimate.
-
-    The ``q``-quantile lies at ``(n - 1) q`` between the two order statistics around it,
-    interpolated as numpy's ``_lerp`` does (from the upper one where the fraction is at
-    least 0.5, so that the result is monotonic and exact at the ends).
-    """
-    n = x.shape[0]
-    pos = (n - 1) * q
-    k = int(np.floor(pos))
-    if k + 1 >= n:
-        return float(np.max(x))
-    part = np.partition(x, (k, k + 1, n - 1))
-    if np.isnan(part[-1]):  # partitioned last, as numpy finds them
-        return float("nan")
-    lo, hi = float(part[k]), float(part[k + 1])
-    t = pos - k
-    d = hi - lo
-    return hi - d * (1.0 - t) if t >= 0.5 else lo + d * t
 
 
 @functools.cache

@@ -32,19 +32,30 @@ def conjugate(q: np.ndarray) -> np.ndarray:
     return q * np.array([1.0, -1.0, -1.0, -1.0])
 
 
+@numba.njit(cache=True, inline="always")
+def rotate1(w, x, y, z, vx, vy, vz):
+    """One vector ``(vx, vy, vz)`` rotated by the unit quaternion ``(w, x, y, z)``:
+    ``v + w t + u x t`` with ``t = 2 u x v`` (compiled code's scalar form of
+    :func:`rotate`)."""
+    tx = 2.0 * (y * vz - z * vy)
+    ty = 2.0 * (z * vx - x * vz)
+    tz = 2.0 * (x * vy - y * vx)
+    return (
+        vx + w * tx + (y * tz - z * ty),
+        vy + w * ty + (z * tx - x * tz),
+        vz + w * tz + (x * ty - y * tx),
+    )
+
+
 @numba.njit(cache=True)
 def _rotate_rows(q, v):
     n = v.shape[0]
     out = np.empty((n, 3))
     for i in range(n):
-        w, x, y, z = q[i, 0], q[i, 1], q[i, 2], q[i, 3]
-        vx, vy, vz = v[i, 0], v[i, 1], v[i, 2]
-        tx = 2.0 * (y * vz - z * vy)
-        ty = 2.0 * (z * vx - x * vz)
-        tz = 2.0 * (x * vy - y * vx)
-        out[i, 0] = vx + w * tx + (y * tz - z * ty)
-        out[i, 1] = vy + w * ty + (z * tx - x * tz)
-        out[i, 2] = vz + w * tz + (x * ty - y * tx)
+        a, b, c = rotate1(q[i, 0], q[i, 1], q[i, 2], q[i, 3], v[i, 0], v[i, 1], v[i, 2])
+        out[i, 0] = a
+        out[i, 1] = b
+        out[i, 2] = c
     return out
 
 
