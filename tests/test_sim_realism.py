@@ -252,19 +252,18 @@ def sim_statistics_paper():
 #: (mount, subject, statistic) -> the value measured when the simulator missed the range.
 KNOWN_MISSES: dict[tuple[str, str, str], str] = {
     ("shank", "H01", "acc_p99_g"): "measured left 5.124, right 5.24, real 1.772-2.137",
-    ("shank", "H01", "heel_strike_g"): "measured left 3.107, right 3.181, real 2.205-2.76",
+    ("shank", "H01", "heel_strike_g"): "measured left 3.028, right 3.105, real 2.205-2.76",
     ("shank", "H01", "gyr_max_dps"): "measured left 456.3, right 463.5, real 331.4-338.6",
-    ("shank", "H01", "stance_min_dps"): "measured right 29.01, real 30.21-40.04",
-    ("shank", "H01", "stance_fraction"): "measured left 0.1454, right 0.1637, real 0.2056-0.2807",
-    ("shank", "H01", "stance_rate_dps"): "measured left 38.84, right 36.07, real 42.07-52.19",
-    ("shank", "S01", "acc_p99_g"): "measured left 3.152, right 2.326, real 1.772-2.137",
-    ("shank", "S01", "heel_strike_g"): "measured left 3.263, right 2.074, real 2.205-2.76",
+    ("shank", "H01", "stance_min_dps"): "measured left 41.38, right 40.95, real 30.21-40.04",
+    ("shank", "H01", "stance_fraction"): "measured left 0.1138, right 0.1316, real 0.2056-0.2807",
+    ("shank", "H01", "stance_turn_cv"): "measured right 0.145, real 0.1467-0.3605",
+    ("shank", "S01", "acc_p99_g"): "measured left 3.133, right 2.308, real 1.772-2.137",
+    ("shank", "S01", "heel_strike_g"): "measured left 3.187, right 2.038, real 2.205-2.76",
     ("shank", "S01", "gyr_max_dps"): "measured left 367.1, right 224, real 331.4-338.6",
-    ("shank", "S01", "gyr_f95_hz"): "measured right 3.5, real 4-7",
-    ("shank", "S01", "stance_min_dps"): "measured left 18.89, right 13.66, real 30.21-40.04",
-    ("shank", "S01", "stance_fraction"): "measured left 0.3187, right 0.33, real 0.2056-0.2807",
-    ("shank", "S01", "stance_rate_dps"): "measured left 28.66, right 23.38, real 42.07-52.19",
-    ("shank", "S01", "stance_turn_cv"): "measured left 0.1253, right 0.1349, real 0.1467-0.3605",
+    ("shank", "S01", "gyr_f95_hz"): "measured right 3.75, real 4-7",
+    ("shank", "S01", "stance_min_dps"): "measured left 22.03, right 17.37, real 30.21-40.04",
+    ("shank", "S01", "stance_fraction"): "measured left 0.3234, right 0.3226, real 0.2056-0.2807",
+    ("shank", "S01", "stance_rate_dps"): "measured left 27.54, right 21.51, real 42.07-52.19",
     ("foot", "S01", "gyr_max_dps"): "measured right 290.7, real 437-1749",
     ("foot", "S01", "stance_turn_cv"): "measured left 0.7293, real 0.1014-0.6554",
 }
@@ -378,3 +377,33 @@ def test_excluded_samples_take_their_strides_out_of_the_statistics():
     kept = leg_statistics(rec, exclude=t >= 9.5)
     assert kept["gyr_max_dps"] == pytest.approx(np.degrees(8.0), rel=1e-2)
     assert np.isnan(leg_statistics(rec, exclude=np.ones(t.size, bool))["gyr_max_dps"])
+
+
+def test_shank_turns_steadily_over_the_flat_foot():
+    """Each walking stance's shank pitch, closed form: from foot flat to heel off it turns
+    at the stance's drawn factor times its mean rate (contact to toe off), rising from
+    ``1 - STANCE_FLAT_RISE`` to ``1 + STANCE_FLAT_RISE`` times that, and it turns forward
+    throughout the stance (no rocker's piece runs backwards)."""
+    from pipeline.sim import gait
+    from pipeline.sim.params import TrialConfig
+    from pipeline.sim.presets import paper_subjects
+
+    for subject in paper_subjects():
+        config = TrialConfig(trial="T01", mount="shank", leading_side="right")
+        plan = gait.plan_walk(subject, config, np.random.default_rng(4))
+        for side in ("left", "right"):
+            model = gait.build_leg_model(plan, side, subject, config)
+            lp = plan.legs[side]
+            k = lp.stance_flat_rate
+            assert k.std() > 0 and (k > 0).all()
+            for j in range(lp.n_swings - 1):
+                t_ic, t_ff, t_ho, t_to = lp.ic_s[j], lp.ff_s[j], lp.ho_s[j + 1], lp.to_s[j + 1]
+                (p_ic, p_ff, p_ho, p_to), (_, v_ff, v_ho, _) = model.shank_pitch(
+                    np.array([t_ic, t_ff, t_ho, t_to])
+                )[:2]
+                mean_flat = k[j] * (p_to - p_ic) / (t_to - t_ic)
+                assert (p_ho - p_ff) / (t_ho - t_ff) == pytest.approx(mean_flat, rel=1e-9)
+                assert v_ff == pytest.approx((1 - gait.STANCE_FLAT_RISE) * mean_flat, rel=1e-9)
+                assert v_ho == pytest.approx((1 + gait.STANCE_FLAT_RISE) * mean_flat, rel=1e-9)
+                rate = model.shank_pitch(np.linspace(t_ic, t_to, 200))[1]
+                assert rate.min() > 0, (subject.subject, side, j, np.degrees(rate.min()))

@@ -30,7 +30,7 @@ metatarsal heads), so the foot never slides.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -69,6 +69,25 @@ SHANK_PEAK_RATE_FACTOR = 2.5
 #: slowest rate in detected stance is 29-32 deg/s (real shanks: 27-33 deg/s).
 STANCE_IC_RATE = 1.2
 STANCE_TO_RATE = 1.75
+#: The shank's rate over the flat foot (foot flat to heel off), relative to its mean rate
+#: over the stance (contact to toe off): the heel rocker turns the shank quickly, then over
+#: the flat foot (the ankle rocker) it rolls forward steadily and slower, then the forefoot
+#: rocker and the knee's flexion turn it fast again. Measured on the one real shank walker
+#: (neura-sparse-sample, the Vicon knee and ankle centres; contact at the foot sensor's
+#: impact peak, foot flat and heel off at the ends of its hand-reviewed stance flags; its
+#: ten straight strides): 35-50 deg/s over the flat foot (mean 39, SD 8) against about
+#: 77 deg/s over the stance. One ramp from contact to toe off instead dipped to a third of
+#: the stance's mean in mid-stance (24 deg/s at that walker's gait), where a
+#: zero-velocity update looks at the shank. Each stance draws its own factor (SD 0.2 of
+#: it, as the walker's strides vary); the turn left over goes to the heel and forefoot
+#: rockers.
+STANCE_FLAT_RATE = 0.5
+STANCE_FLAT_RATE_CV = 0.2
+#: Over the flat foot the shank's rate rises (the body moves over the foot): from
+#: ``1 - STANCE_FLAT_RISE`` to ``1 + STANCE_FLAT_RISE`` times its mean there (the real
+#: walker's rate a quarter and three quarters into its flags: 1.1-1.7 times higher at the
+#: later; 1.35 at 0.15).
+STANCE_FLAT_RISE = 0.15
 #: Swing fractions of the foot's plantar-flexed minimum and toe-up maximum.
 FOOT_SWING_MIN_AT = 0.20
 FOOT_SWING_MAX_AT = 0.80
@@ -126,6 +145,9 @@ class LegPlan:
     contact_velocity_m_s: np.ndarray
     rest_s: float
     stance_roll_rad: np.ndarray | None = None  # (n,) roll through the stance after swing j
+    #: (n,) the shank's rate over the flat foot in the stance after swing j, relative to
+    #: its mean over that stance (STANCE_FLAT_RATE when not given)
+    stance_flat_rate: np.ndarray | None = None
 
     @property
     def n_swings(self) -> int:
@@ -304,6 +326,11 @@ def plan_walk(subject: SubjectParams, config: TrialConfig, rng: np.random.Genera
             contact_velocity_m_s=vland,
             rest_s=float(rest[side]),
         )
+    # each stance's rate over the flat foot (drawn after the rest, so that the plan's
+    # other draws do not depend on it)
+    for side in ("left", "right"):
+        k = STANCE_FLAT_RATE * _jitter(rng, STANCE_FLAT_RATE_CV, legs[side].n_swings, 0.5)
+        legs[side] = replace(legs[side], stance_flat_rate=k)
     return WalkPlan(
         legs=legs,
         leading_side=lead,
@@ -401,6 +428,9 @@ def build_leg_model(
             f"{side} leg: the shank would roll backwards in stance; check the swing range and stance time"
         )
     phi_mid = phi_to + 0.5 * h1 * (v_to - w_peak)
+    k_flat = (
+        lp.stance_flat_rate if lp.stance_flat_rate is not None else np.full(n, STANCE_FLAT_RATE)
+    )
     pieces, windows = [D.hold(phi_st)], []
     pieces.append(D.ramp(t0, phi_st, 0.0, lp.to_s[0], phi_to[0], v_to[0]))
     windows.append(now(t0))
@@ -411,12 +441,27 @@ def build_leg_model(
         ]
         windows += [now(lp.to_s[j]), now(t_mid[j])]
         if j + 1 < n:
-            pieces.append(
-                D.ramp(lp.ic_s[j], phi_ic[j], v_ic[j], lp.to_s[j + 1], phi_to[j + 1], v_to[j + 1])
-            )
+            # contact -> foot flat -> heel off -> toe off, steady over the flat foot; the
+            # rockers' pieces take the rest of the turn with the same bump (the rate over
+            # their ends' mean), so neither runs backwards
+            t_ic, t_ff, t_ho, t_to = lp.ic_s[j], lp.ff_s[j], lp.ho_s[j + 1], lp.to_s[j + 1]
+            turn = phi_to[j + 1] - phi_ic[j]
+            v_flat = k_flat[j] * turn / (t_to - t_ic)
+            v_ff, v_ho = (1.0 - STANCE_FLAT_RISE) * v_flat, (1.0 + STANCE_FLAT_RISE) * v_flat
+            h_a, h_b = t_ff - t_ic, t_to - t_ho
+            base_a, base_b = 0.5 * (v_ic[j] + v_ff), 0.5 * (v_ho + v_to[j + 1])
+            bump = (turn - v_flat * (t_ho - t_ff) - h_a * base_a - h_b * base_b) / (h_a + h_b)
+            phi_ff = phi_ic[j] + h_a * (base_a + bump)
+            phi_ho = phi_ff + v_flat * (t_ho - t_ff)
+            pieces += [
+                D.ramp(lp.ic_s[j], phi_ic[j], v_ic[j], t_ff, phi_ff, v_ff),
+                D.ramp(t_ff, phi_ff, v_ff, t_ho, phi_ho, v_ho),
+                D.ramp(t_ho, phi_ho, v_ho, lp.to_s[j + 1], phi_to[j + 1], v_to[j + 1]),
+            ]
+            windows += [now(lp.ic_s[j]), now(t_ff), now(t_ho)]
         else:
             pieces.append(D.ramp(lp.ic_s[j], phi_ic[j], v_ic[j], lp.rest_s, phi_st, 0.0))
-        windows.append(now(lp.ic_s[j]))
+            windows.append(now(lp.ic_s[j]))
     pieces.append(D.hold(phi_st))
     windows.append(now(lp.rest_s))
     shank_pitch = D.compose(pieces, windows, t_end)
