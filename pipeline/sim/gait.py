@@ -60,13 +60,15 @@ SETTLE_S = 0.6
 #: Peak forward swing rate (at mid-swing) = this factor * swing range / swing time; the
 #: realised range between the swing's extremes is then a little less than the nominal.
 #: 2.5 (was 1.9) gives the healthy shank a |gyr| maximum of 462 deg/s, inside the real
-#: shanks' 460-508 deg/s (neura-sparse-sample, experiments/realism.py).
+#: shanks' 460-508 deg/s as measured with their turn (neura-sparse-sample,
+#: experiments/realism.py; without the turning strides they reach 331-339 deg/s, which
+#: the simulated wearer at that walker's gait matches: 337-338).
 SHANK_PEAK_RATE_FACTOR = 2.5
 #: The shank's rate at contact and at toe off, relative to its mean rate over the stance:
 #: quick after contact (loading response), slower in mid-stance, fastest in pre-swing
 #: (knee flexion before toe off), the shape of shank angular-rate recordings (Aminian et
-#: al. 2002). Set (were 1.2 and 1.8) so that with the stance roll the healthy shank's
-#: slowest rate in detected stance is 29-32 deg/s (real shanks: 27-33 deg/s).
+#: al. 2002). Set (were 1.2 and 1.8) when one ramp ran from contact to toe off; the
+#: middle of the stance now comes from STANCE_FLAT_RATE.
 STANCE_IC_RATE = 1.2
 STANCE_TO_RATE = 1.75
 #: The shank's rate over the flat foot (foot flat to heel off), relative to its mean rate
