@@ -117,7 +117,9 @@ def test_the_simulated_shank_radius_does_not_come_out_short():
     reason="issue 16/18, open: with the shank's stance rate measured on the real walker "
     "(steady over the flat foot, pipeline.sim.gait.STANCE_FLAT_RATE) the healthy H01 reads "
     "+1.32/+1.06 % and the slower S01 +0.36/+0.41 % (18-26 strides per leg): the pivot "
-    "update's bias grows with walking speed, a bias of the wearer's own",
+    "update's bias grows with walking speed, a bias of the wearer's own; it is the radius "
+    "estimate's (H01's 0.314 m read as 0.323-0.327 m; with the true distances fixed "
+    "+0.54/+0.52 and +0.31/+0.40 %)",
 )
 def test_the_estimated_radius_leaves_no_wearer_its_own_stride_bias():
     """Paper preset, seed 101, six trials, device errors off, the shank defaults: the four
