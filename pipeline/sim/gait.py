@@ -148,7 +148,7 @@ class LegPlan:
     rest_s: float
     stance_roll_rad: np.ndarray | None = None  # (n,) roll through the stance after swing j
     #: (n,) the shank's rate over the flat foot in the stance after swing j, relative to
-    #: its mean over that stance (STANCE_FLAT_RATE when not given)
+    #: its mean over that stance (drawn by plan_walk about STANCE_FLAT_RATE)
     stance_flat_rate: np.ndarray | None = None
 
     @property
@@ -430,9 +430,6 @@ def build_leg_model(
             f"{side} leg: the shank would roll backwards in stance; check the swing range and stance time"
         )
     phi_mid = phi_to + 0.5 * h1 * (v_to - w_peak)
-    k_flat = (
-        lp.stance_flat_rate if lp.stance_flat_rate is not None else np.full(n, STANCE_FLAT_RATE)
-    )
     pieces, windows = [D.hold(phi_st)], []
     pieces.append(D.ramp(t0, phi_st, 0.0, lp.to_s[0], phi_to[0], v_to[0]))
     windows.append(now(t0))
@@ -441,14 +438,14 @@ def build_leg_model(
             D.ramp(lp.to_s[j], phi_to[j], v_to[j], t_mid[j], phi_mid[j], -w_peak[j]),
             D.ramp(t_mid[j], phi_mid[j], -w_peak[j], lp.ic_s[j], phi_ic[j], v_ic[j]),
         ]
-        windows += [now(lp.to_s[j]), now(t_mid[j])]
+        windows += [now(lp.to_s[j]), now(t_mid[j]), now(lp.ic_s[j])]
         if j + 1 < n:
             # contact -> foot flat -> heel off -> toe off, steady over the flat foot; the
             # rockers' pieces take the rest of the turn with the same bump (the rate over
             # their ends' mean), so neither runs backwards
             t_ic, t_ff, t_ho, t_to = lp.ic_s[j], lp.ff_s[j], lp.ho_s[j + 1], lp.to_s[j + 1]
             turn = phi_to[j + 1] - phi_ic[j]
-            v_flat = k_flat[j] * turn / (t_to - t_ic)
+            v_flat = lp.stance_flat_rate[j] * turn / (t_to - t_ic)
             v_ff, v_ho = (1.0 - STANCE_FLAT_RISE) * v_flat, (1.0 + STANCE_FLAT_RISE) * v_flat
             h_a, h_b = t_ff - t_ic, t_to - t_ho
             base_a, base_b = 0.5 * (v_ic[j] + v_ff), 0.5 * (v_ho + v_to[j + 1])
@@ -456,14 +453,13 @@ def build_leg_model(
             phi_ff = phi_ic[j] + h_a * (base_a + bump)
             phi_ho = phi_ff + v_flat * (t_ho - t_ff)
             pieces += [
-                D.ramp(lp.ic_s[j], phi_ic[j], v_ic[j], t_ff, phi_ff, v_ff),
+                D.ramp(t_ic, phi_ic[j], v_ic[j], t_ff, phi_ff, v_ff),
                 D.ramp(t_ff, phi_ff, v_ff, t_ho, phi_ho, v_ho),
-                D.ramp(t_ho, phi_ho, v_ho, lp.to_s[j + 1], phi_to[j + 1], v_to[j + 1]),
+                D.ramp(t_ho, phi_ho, v_ho, t_to, phi_to[j + 1], v_to[j + 1]),
             ]
-            windows += [now(lp.ic_s[j]), now(t_ff), now(t_ho)]
+            windows += [now(t_ff), now(t_ho)]
         else:
             pieces.append(D.ramp(lp.ic_s[j], phi_ic[j], v_ic[j], lp.rest_s, phi_st, 0.0))
-            windows.append(now(lp.ic_s[j]))
     pieces.append(D.hold(phi_st))
     windows.append(now(lp.rest_s))
     shank_pitch = D.compose(pieces, windows, t_end)
